@@ -1,0 +1,22 @@
+// palletdock: the command-line entry point. Each subcommand lives in apps/commands/.
+#include <CLI/CLI.hpp>
+#include <exception>
+#include <iostream>
+
+#include "command_registry.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"palletdock: tolerance-controlled docking of a forklift into a pallet seen by a range camera"};
+  app.require_subcommand(1);
+  int exit_code = 0;
+  palletdock::apps::SetupCommands(app, &exit_code);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::cerr << "palletdock: error: " << e.what() << "\n";
+    return 1;
+  }
+  return exit_code;
+}

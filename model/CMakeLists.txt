@@ -1,0 +1,1 @@
+palletdock_library(model DEPS Eigen3::Eigen nlohmann_json::nlohmann_json)

@@ -1,0 +1,119 @@
+/// @file
+/// The one measurement model of palletdock (BRIEF section 4, seed eqs. 8-16): the
+/// covariance of one frame's pallet-pose measurement (x, y, theta of the pallet in the
+/// vehicle frame) as a function of the relative pose. Used by the estimator as its
+/// measurement noise, by the planner to predict future beliefs, and by tests that
+/// compare it with perception's errors on rendered frames.
+///
+/// Structure (docs/design.md, "Measurement model"):
+///  - which image columns see each block's flat front face (the laser samples) and
+///    where the block's outer edges fall (the edge observations);
+///  - per block, a weighted line fit over its samples gives depth and orientation, the
+///    two edges give the cross-range of its midpoint (seed eqs. 9-12);
+///  - each block's estimate moves to the pallet origin with its lever arm w
+///    (eqs. 14-15) and the blocks' information adds (eq. 16);
+///  - a systematic term from the calibration error (h, phi, f, mounting yaw), which
+///    does not average out over frames taken at the same posture.
+/// Beside it, the Cramer-Rao bound of the same pose from the same samples and edges,
+/// computed from the exact Fisher information of the image features.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "palletdock/model/camera.h"
+#include "palletdock/model/pallet.h"
+#include "palletdock/model/se2.h"
+
+namespace palletdock {
+
+/// Noise of the image features and of the calibration.
+struct SensorNoise {
+  double row_sigma_px{0.1};   ///< std of one column's stripe-centre row (eq. 8, s_q)
+  double edge_sigma_px{0.3};  ///< std of a block edge's column in the intensity image (s_p)
+  /// One-sigma calibration error: the camera's true values differ from the nominal
+  /// ones by a seeded amount constant within a trial (BRIEF section 8).
+  double baseline_sigma_m{0.0001};
+  double tilt_sigma_rad{0.01 * 3.14159265358979323846 / 180.0};
+  double focal_sigma_px{1.0};
+  double yaw_sigma_rad{0.05 * 3.14159265358979323846 / 180.0};
+  bool calibration_error{true};  ///< false: the simulator renders with the nominal camera
+
+  /// @throws ValidationError naming the field.
+  void Validate(const std::string& name = "sensor_noise") const;
+};
+
+/// What one frame sees of one front block.
+struct BlockView {
+  int block{0};                      ///< index into PalletDescription::front_blocks
+  std::vector<double> columns{};     ///< integer image columns hitting the flat face
+  std::vector<Eigen::Vector2d> points_V{};  ///< the laser hit of each column, vehicle frame
+  std::vector<double> rows{};        ///< the stripe row of each column
+  Eigen::Vector2d edge_uv[2]{};      ///< right and left outer edge, image coordinates
+  Eigen::Vector2d edge_V[2]{};       ///< the same edges on the laser plane, vehicle frame
+};
+
+struct FrameView {
+  std::vector<BlockView> blocks{};  ///< the visible blocks (flat face samples and both edges in view)
+  bool all_blocks_visible{false};
+  std::string reason{};  ///< why a block is not visible, when one is not
+  int Samples() const;
+};
+
+/// One frame's predicted measurement covariance, vehicle frame (x_m, y_m, theta_rad).
+struct MeasurementPrediction {
+  bool valid{false};       ///< false: too little is visible to measure the pose
+  std::string reason{};
+  int blocks_visible{0};
+  int samples{0};
+  Eigen::Matrix3d random{Eigen::Matrix3d::Zero()};      ///< pixel noise, one frame
+  Eigen::Matrix3d systematic{Eigen::Matrix3d::Zero()};  ///< calibration error
+
+  /// Covariance of the mean of `frames` frames at one posture: random / frames + systematic.
+  Eigen::Matrix3d Covariance(int frames = 1) const;
+};
+
+class MeasurementModel {
+ public:
+  /// @throws ValidationError if a description is invalid.
+  MeasurementModel(const CameraParams& camera, const PalletDescription& pallet, const SensorNoise& noise);
+
+  const RangeCamera& camera() const { return camera_; }
+  const PalletDescription& pallet() const { return pallet_; }
+  const SensorNoise& noise() const { return noise_; }
+
+  /// The laser samples and edges the camera would see with the pallet at `X_VP`.
+  FrameView View(const Pose2& X_VP) const;
+
+  /// The seed-structured model: per-block estimates, lever arms, information sum, plus
+  /// the calibration term (zero when noise.calibration_error is false).
+  MeasurementPrediction Predict(const Pose2& X_VP) const;
+
+  /// The Cramer-Rao bound of one frame (random pixel noise only) from the exact Fisher
+  /// information of the flat-face stripe rows and the six edge columns. Zero-filled
+  /// (and `valid` false) when the Fisher matrix is singular.
+  MeasurementPrediction CramerRaoBound(const Pose2& X_VP) const;
+
+  /// d(pose estimate)/d(calibration) for the four calibration parameters (h, phi, f,
+  /// yaw), columns in that order: the bias a unit calibration error causes.
+  Eigen::Matrix<double, 3, 4> CalibrationSensitivity(const Pose2& X_VP) const;
+
+ private:
+  // Image features (stripe rows at the view's columns, then edge columns) predicted
+  // for pose `X_VP` seen by `camera`; nullopt if a feature leaves the view.
+  bool Features(const RangeCamera& camera, const FrameView& view, const Pose2& X_VP, Eigen::VectorXd* z) const;
+  Eigen::MatrixXd FeatureJacobian(const FrameView& view, const Pose2& X_VP) const;
+  Eigen::VectorXd FeatureSigmas(const FrameView& view) const;
+
+  RangeCamera camera_;
+  PalletDescription pallet_;
+  SensorNoise noise_;
+};
+
+/// Intersection of the line through `origin` along `dir` with the line through `a`
+/// along `e`; returns the parameter s along e (point a + s e). nullopt if parallel.
+std::optional<double> IntersectLines(const Eigen::Vector2d& origin, const Eigen::Vector2d& dir,
+                                     const Eigen::Vector2d& a, const Eigen::Vector2d& e);
+
+}  // namespace palletdock

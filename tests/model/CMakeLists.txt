@@ -1,0 +1,6 @@
+palletdock_test(se2 LIBS palletdock::model)
+palletdock_test(gaussian LIBS palletdock::model)
+palletdock_test(motion LIBS palletdock::model)
+palletdock_test(camera LIBS palletdock::model)
+palletdock_test(measurement_model LIBS palletdock::model)
+palletdock_test(scenario LIBS palletdock::model)
