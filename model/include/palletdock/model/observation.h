@@ -1,0 +1,61 @@
+/// @file
+/// What perception says about one frame, in the shared vocabulary: a status, and the
+/// pose hypotheses of the pallet (one per plausible association of laser segments to
+/// front blocks), each with its covariance and log-likelihood. The estimator turns
+/// the hypotheses into mixture components; the service carries them in messages.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "palletdock/model/se2.h"
+
+namespace palletdock {
+
+enum class ObservationStatus {
+  kOk = 0,            ///< at least one hypothesis
+  kNoPalletInView,    ///< no laser stripe or no block-like segment
+  kTooFewPoints,      ///< a stripe, but too few samples to fit
+  kAmbiguous,         ///< hypotheses present, none clearly best (still usable)
+  kBadImage,          ///< empty, wrong type or wrong size
+  kUnobservable,      ///< the fit's covariance could not be computed (a direction unobservable)
+};
+
+/// Name of a status, e.g. "no_pallet_in_view".
+const char* ToString(ObservationStatus status);
+
+/// One association hypothesis: which image segment is which front block.
+struct PoseHypothesis {
+  Pose2 X_VP{};                                   ///< pallet pose in the vehicle frame
+  Eigen::Matrix3d covariance{Eigen::Matrix3d::Identity()};  ///< of (x_m, y_m, theta_rad)
+  double log_likelihood{0.0};                     ///< of the frame's data under this hypothesis
+  std::string label{};                            ///< e.g. "R-M-L", "M-L (right hidden)"
+  /// For each front block (right, middle, left) the index of the image segment
+  /// assigned to it, or -1 when the hypothesis says it is not seen.
+  std::vector<int> segment_of_block{};
+};
+
+/// A laser sample used by perception: image position and the triangulated point.
+struct LaserPoint {
+  double u_px{0.0};
+  double v_px{0.0};
+  Eigen::Vector2d p_V{Eigen::Vector2d::Zero()};
+};
+
+struct Observation {
+  std::uint64_t sequence{0};
+  double time_s{0.0};
+  ObservationStatus status{ObservationStatus::kNoPalletInView};
+  std::string message{};
+  std::vector<PoseHypothesis> hypotheses{};  ///< best first
+  std::vector<LaserPoint> points{};
+  double processing_time_s{0.0};
+
+  bool HasPose() const {
+    return (status == ObservationStatus::kOk || status == ObservationStatus::kAmbiguous) && !hypotheses.empty();
+  }
+};
+
+}  // namespace palletdock
