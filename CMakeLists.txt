@@ -27,7 +27,7 @@ enable_testing()
 
 # Modules, upstream first: data flows one way (docs/design.md).
 add_subdirectory(model)
-foreach(module sim perception estimator planner proto nodes)
+foreach(module sim perception estimator planner proto nodes mission)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

@@ -3,6 +3,10 @@
 function(palletdock_library module)
   cmake_parse_arguments(ARG "" "" "DEPS;PRIVATE_DEPS" ${ARGN})
   file(GLOB_RECURSE sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
+  if(NOT sources)
+    message(STATUS "palletdock: module ${module} has no sources yet; skipped")
+    return()
+  endif()
   add_library(palletdock_${module} STATIC ${sources})
   add_library(palletdock::${module} ALIAS palletdock_${module})
   target_include_directories(palletdock_${module} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
@@ -23,4 +27,16 @@ function(palletdock_test name)
   target_compile_definitions(${target}_test PRIVATE
     PALLETDOCK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_test(NAME ${target} COMMAND ${target}_test)
+endfunction()
+
+# palletdock_tests_in_folder(LIBS ...): every *_test.cpp of the current tests/<module>/
+# folder becomes one palletdock_test.
+function(palletdock_tests_in_folder)
+  cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
+  file(GLOB tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+  foreach(t ${tests})
+    get_filename_component(n ${t} NAME_WE)
+    string(REGEX REPLACE "_test$" "" n ${n})
+    palletdock_test(${n} LIBS ${ARG_LIBS})
+  endforeach()
 endfunction()

@@ -27,13 +27,17 @@ void CameraParams::Validate(const std::string& name) const {
 }
 
 RangeCamera::RangeCamera(const CameraParams& params)
-    : params_(params), cos_phi_(std::cos(params.tilt_rad)), sin_phi_(std::sin(params.tilt_rad)) {
+    : params_(params),
+      cos_phi_(std::cos(params.tilt_rad)),
+      sin_phi_(std::sin(params.tilt_rad)),
+      r_VU_(Rotation2(params.mount_yaw_rad)),
+      t_VU_(params.mount_x_m, params.mount_y_m) {
   params_.Validate();
 }
 
 std::optional<Eigen::Vector2d> RangeCamera::Project(const Eigen::Vector2d& p_V, Eigen::Matrix2d* J) const {
-  const Eigen::Matrix2d r_UV = Rotation2(-params_.mount_yaw_rad);
-  const Eigen::Vector2d p_U = r_UV * (p_V - Eigen::Vector2d(params_.mount_x_m, params_.mount_y_m));
+  const Eigen::Matrix2d r_UV = r_VU_.transpose();
+  const Eigen::Vector2d p_U = r_UV * (p_V - t_VU_);
   const double h = params_.baseline_m, f = params_.focal_px;
   const double xc = p_U.x() * cos_phi_ + h * sin_phi_;
   if (xc <= 1e-3) return std::nullopt;
@@ -57,8 +61,8 @@ std::optional<Eigen::Vector2d> RangeCamera::Triangulate(const Eigen::Vector2d& u
   const double xc = x * cos_phi_ + h * sin_phi_;
   if (xc <= 1e-3) return std::nullopt;
   const double y = p * xc / f;
-  const Eigen::Matrix2d r_VU = Rotation2(params_.mount_yaw_rad);
-  const Eigen::Vector2d p_V = Eigen::Vector2d(params_.mount_x_m, params_.mount_y_m) + r_VU * Eigen::Vector2d(x, y);
+  const Eigen::Matrix2d& r_VU = r_VU_;
+  const Eigen::Vector2d p_V = t_VU_ + r_VU * Eigen::Vector2d(x, y);
   if (J) {
     const double dx_dq = -h * f / (denom * denom);
     Eigen::Matrix2d j_U;  // d(x, y) / d(u, v)
@@ -77,8 +81,7 @@ Eigen::Matrix2d RangeCamera::PointCovariance(const Eigen::Vector2d& uv, double s
 }
 
 double RangeCamera::OpticalDepth(const Eigen::Vector2d& p_V) const {
-  const Eigen::Vector2d p_U =
-      Rotation2(-params_.mount_yaw_rad) * (p_V - Eigen::Vector2d(params_.mount_x_m, params_.mount_y_m));
+  const Eigen::Vector2d p_U = r_VU_.transpose() * (p_V - t_VU_);
   return p_U.x() * cos_phi_ + params_.baseline_m * sin_phi_;
 }
 
@@ -89,10 +92,8 @@ double RangeCamera::RowAtForwardDistance(double x) const {
 
 std::pair<Eigen::Vector2d, Eigen::Vector2d> RangeCamera::ColumnRay(double u) const {
   const double k = (params_.cx_px - u) / params_.focal_px;
-  const Eigen::Matrix2d r_VU = Rotation2(params_.mount_yaw_rad);
-  const Eigen::Vector2d origin =
-      Eigen::Vector2d(params_.mount_x_m, params_.mount_y_m) + r_VU * Eigen::Vector2d(0.0, k * params_.baseline_m * sin_phi_);
-  const Eigen::Vector2d dir = (r_VU * Eigen::Vector2d(1.0, k * cos_phi_)).normalized();
+  const Eigen::Vector2d origin = t_VU_ + r_VU_ * Eigen::Vector2d(0.0, k * params_.baseline_m * sin_phi_);
+  const Eigen::Vector2d dir = (r_VU_ * Eigen::Vector2d(1.0, k * cos_phi_)).normalized();
   return {origin, dir};
 }
 

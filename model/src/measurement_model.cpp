@@ -29,6 +29,12 @@ int FrameView::Samples() const {
   return n;
 }
 
+double FrameView::RealSamples() const {
+  double n = 0;
+  for (const auto& b : blocks) n += b.column_weight * static_cast<double>(b.columns.size());
+  return n;
+}
+
 Eigen::Matrix3d MeasurementPrediction::Covariance(int frames) const {
   return random / static_cast<double>(frames < 1 ? 1 : frames) + systematic;
 }
@@ -66,7 +72,7 @@ FaceLine Face(const Block& b, const Pose2& X_VP) {
 std::string Name(int i) { return "block " + std::to_string(i); }
 }  // namespace
 
-FrameView MeasurementModel::View(const Pose2& X_VP) const {
+FrameView MeasurementModel::View(const Pose2& X_VP, int max_columns_per_block) const {
   FrameView view;
   const auto& cp = camera_.params();
   const Eigen::Vector2d mount(cp.mount_x_m, cp.mount_y_m);
@@ -105,7 +111,14 @@ FrameView MeasurementModel::View(const Pose2& X_VP) const {
     }
     const double lo = std::ceil(std::min(ua->x(), ub->x()));
     const double hi = std::floor(std::max(ua->x(), ub->x()));
-    for (double u = lo; u <= hi; u += 1.0) {
+    const double span = hi - lo + 1.0;
+    double stride = 1.0;
+    if (max_columns_per_block > 0 && span > max_columns_per_block) {
+      stride = span / max_columns_per_block;
+      bv.column_weight = stride;
+    }
+    for (double k = 0.0; lo + std::floor(k * stride + 0.5 * (stride - 1.0)) <= hi; k += 1.0) {
+      const double u = lo + std::floor(k * stride + 0.5 * (stride - 1.0));
       const auto [o, d] = camera_.ColumnRay(u);
       const auto s = IntersectLines(o, d, face.a, face.e);
       if (!s || *s < 0.0 || *s > face.length) continue;
@@ -173,10 +186,13 @@ Eigen::MatrixXd MeasurementModel::FeatureJacobian(const FrameView& view, const P
 }
 
 Eigen::VectorXd MeasurementModel::FeatureSigmas(const FrameView& view) const {
+  // Effective sigmas: a thinned column standing for w columns carries w times the
+  // information, i.e. sigma / sqrt(w).
   Eigen::VectorXd s(view.Samples() + 2 * static_cast<int>(view.blocks.size()));
-  const int n = view.Samples();
-  s.head(n).setConstant(noise_.row_sigma_px);
-  s.tail(s.size() - n).setConstant(noise_.edge_sigma_px);
+  int k = 0;
+  for (const BlockView& bv : view.blocks)
+    for (std::size_t j = 0; j < bv.columns.size(); ++j) s(k++) = noise_.row_sigma_px / std::sqrt(bv.column_weight);
+  s.tail(s.size() - k).setConstant(noise_.edge_sigma_px);
   return s;
 }
 
@@ -205,9 +221,13 @@ MeasurementPrediction MeasurementModel::CramerRaoBound(const Pose2& X_VP) const 
   return out;
 }
 
-Eigen::Matrix<double, 3, 4> MeasurementModel::CalibrationSensitivity(const Pose2& X_VP) const {
+Eigen::Matrix<double, 3, 4> MeasurementModel::CalibrationSensitivity(const Pose2& X_VP,
+                                                                    int max_columns_per_block) const {
+  return CalibrationSensitivity(View(X_VP, max_columns_per_block), X_VP);
+}
+
+Eigen::Matrix<double, 3, 4> MeasurementModel::CalibrationSensitivity(const FrameView& view, const Pose2& X_VP) const {
   Eigen::Matrix<double, 3, 4> sens = Eigen::Matrix<double, 3, 4>::Zero();
-  const FrameView view = View(X_VP);
   if (view.blocks.empty()) return sens;
   const Eigen::MatrixXd j = FeatureJacobian(view, X_VP);
   if (j.size() == 0) return sens;
@@ -229,11 +249,11 @@ Eigen::Matrix<double, 3, 4> MeasurementModel::CalibrationSensitivity(const Pose2
   return sens;
 }
 
-MeasurementPrediction MeasurementModel::Predict(const Pose2& X_VP) const {
+MeasurementPrediction MeasurementModel::Predict(const Pose2& X_VP, int max_columns_per_block) const {
   MeasurementPrediction out;
-  const FrameView view = View(X_VP);
+  const FrameView view = View(X_VP, max_columns_per_block);
   out.blocks_visible = static_cast<int>(view.blocks.size());
-  out.samples = view.Samples();
+  out.samples = static_cast<int>(std::lround(view.RealSamples()));
   out.reason = view.reason;
   if (view.blocks.empty()) return out;
 
@@ -250,7 +270,7 @@ MeasurementPrediction MeasurementModel::Predict(const Pose2& X_VP) const {
       const double var_n = face.n.dot(r * face.n);
       const double t = face.e.dot(bv.points_V[j] - centre);
       const Eigen::Vector2d g(1.0, -t);  // normal displacement = d - alpha t
-      info_da += g * g.transpose() / var_n;
+      info_da += bv.column_weight * g * g.transpose() / var_n;
     }
     // Eq. 12: the midpoint's cross-range from the two edges: an edge column error du
     // moves the ray's hit along the face by ds = (ds/du) du.
@@ -284,7 +304,7 @@ MeasurementPrediction MeasurementModel::Predict(const Pose2& X_VP) const {
   out.random = a * info_P.inverse() * a.transpose();
   out.random = 0.5 * (out.random + out.random.transpose());
   if (noise_.calibration_error) {
-    const Eigen::Matrix<double, 3, 4> s = CalibrationSensitivity(X_VP);
+    const Eigen::Matrix<double, 3, 4> s = CalibrationSensitivity(view, X_VP);
     const Eigen::Vector4d var(noise_.baseline_sigma_m * noise_.baseline_sigma_m,
                               noise_.tilt_sigma_rad * noise_.tilt_sigma_rad,
                               noise_.focal_sigma_px * noise_.focal_sigma_px,

@@ -153,6 +153,8 @@ void SceneParams::Validate(const std::string& name) const {
   Finite(name, "load_boxes", load_boxes, load_boxes >= 0 && load_boxes <= 50, "must be in [0, 50]");
   Finite(name, "load_overhang_max_m", load_overhang_max_m, load_overhang_max_m >= 0.0 && load_overhang_max_m < 0.5,
          "must be in [0, 0.5)");
+  Finite(name, "load_drop_max_m", load_drop_max_m, load_drop_max_m >= 0.0 && load_drop_max_m < 0.1,
+         "must be in [0, 0.1)");
   Finite(name, "red_distractors", red_distractors, red_distractors >= 0 && red_distractors <= 20, "must be in [0, 20]");
   Finite(name, "glints", glints, glints >= 0 && glints <= 50, "must be in [0, 50]");
   Finite(name, "wear_sigma_m", wear_sigma_m, wear_sigma_m >= 0.0 && wear_sigma_m < 0.02, "must be in [0, 0.02)");
@@ -254,6 +256,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
     SceneParams& p = s.scene;
     c.Integer("load_boxes", &p.load_boxes);
     c.Number("load_overhang_max_m", &p.load_overhang_max_m);
+    c.Number("load_drop_max_m", &p.load_drop_max_m);
     c.Integer("red_distractors", &p.red_distractors);
     c.Integer("glints", &p.glints);
     c.Number("wear_sigma_m", &p.wear_sigma_m);
@@ -357,7 +360,8 @@ std::string ScenarioToJson(const Scenario& s) {
         {"ambient", rp.ambient}, {"red_in_scene", rp.red_in_scene}}},
       {"scene",
        {{"load_boxes", sc.load_boxes}, {"load_overhang_max_m", sc.load_overhang_max_m},
-        {"red_distractors", sc.red_distractors}, {"glints", sc.glints}, {"wear_sigma_m", sc.wear_sigma_m}}},
+        {"load_drop_max_m", sc.load_drop_max_m}, {"red_distractors", sc.red_distractors}, {"glints", sc.glints},
+        {"wear_sigma_m", sc.wear_sigma_m}}},
       {"pallet",
        {{"blocks", blocks}, {"block_height_m", s.pallet.block_height_m}, {"block_depth_m", s.pallet.block_depth_m},
         {"row_x_m", s.pallet.row_x_m}, {"deck_thickness_m", s.pallet.deck_thickness_m},

@@ -158,3 +158,22 @@ TEST(Docking, FinalErrorIsZeroWhenAlignedAndDrivenExactly) {
 
 }  // namespace
 }  // namespace palletdock
+
+namespace palletdock {
+namespace {
+
+TEST(MeasurementModel, ThinnedViewGivesTheSameCovarianceWithinOnePercent) {
+  const MeasurementModel m = Default(true);
+  for (const Pose2 X : {Pose2{1.0, 0.02, 0.1}, Pose2{2.5, -0.1, -0.2}, Pose2{3.8, 0.0, 0.05}}) {
+    const MeasurementPrediction full = m.Predict(X, 0), thin = m.Predict(X, 16);
+    ASSERT_TRUE(full.valid && thin.valid);
+    EXPECT_EQ(full.samples, thin.samples);
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_NEAR(thin.random(i, i) / full.random(i, i), 1.0, 0.01) << X.x << " axis " << i;
+      EXPECT_NEAR(thin.systematic(i, i) / full.systematic(i, i), 1.0, 0.01) << X.x << " axis " << i;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace palletdock

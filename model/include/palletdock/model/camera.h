@@ -78,6 +78,8 @@ class RangeCamera {
   CameraParams params_;
   double cos_phi_;
   double sin_phi_;
+  Eigen::Matrix2d r_VU_;  ///< R(mount_yaw)
+  Eigen::Vector2d t_VU_;  ///< mount position
 };
 
 }  // namespace palletdock

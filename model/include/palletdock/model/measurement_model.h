@@ -50,6 +50,9 @@ struct BlockView {
   std::vector<double> columns{};     ///< integer image columns hitting the flat face
   std::vector<Eigen::Vector2d> points_V{};  ///< the laser hit of each column, vehicle frame
   std::vector<double> rows{};        ///< the stripe row of each column
+  /// How many real columns each listed column stands for (1 unless the view was
+  /// thinned, see MeasurementModel::View).
+  double column_weight{1.0};
   Eigen::Vector2d edge_uv[2]{};      ///< right and left outer edge, image coordinates
   Eigen::Vector2d edge_V[2]{};       ///< the same edges on the laser plane, vehicle frame
 };
@@ -58,7 +61,8 @@ struct FrameView {
   std::vector<BlockView> blocks{};  ///< the visible blocks (flat face samples and both edges in view)
   bool all_blocks_visible{false};
   std::string reason{};  ///< why a block is not visible, when one is not
-  int Samples() const;
+  int Samples() const;        ///< listed columns
+  double RealSamples() const;  ///< image columns they stand for
 };
 
 /// One frame's predicted measurement covariance, vehicle frame (x_m, y_m, theta_rad).
@@ -84,11 +88,16 @@ class MeasurementModel {
   const SensorNoise& noise() const { return noise_; }
 
   /// The laser samples and edges the camera would see with the pallet at `X_VP`.
-  FrameView View(const Pose2& X_VP) const;
+  /// @param max_columns_per_block if > 0, each block's columns are thinned to at most
+  /// this many, evenly spread, each standing for the columns it replaces
+  /// (BlockView::column_weight); the information sums then change by well under 1 %
+  /// (the integrand is smooth along a face) at a fraction of the cost.
+  FrameView View(const Pose2& X_VP, int max_columns_per_block = 0) const;
 
   /// The seed-structured model: per-block estimates, lever arms, information sum, plus
-  /// the calibration term (zero when noise.calibration_error is false).
-  MeasurementPrediction Predict(const Pose2& X_VP) const;
+  /// the calibration term (zero when noise.calibration_error is false). Evaluated on
+  /// a view thinned to `max_columns_per_block` (0: every column).
+  MeasurementPrediction Predict(const Pose2& X_VP, int max_columns_per_block = 16) const;
 
   /// The Cramer-Rao bound of one frame (random pixel noise only) from the exact Fisher
   /// information of the flat-face stripe rows and the six edge columns. Zero-filled
@@ -97,9 +106,10 @@ class MeasurementModel {
 
   /// d(pose estimate)/d(calibration) for the four calibration parameters (h, phi, f,
   /// yaw), columns in that order: the bias a unit calibration error causes.
-  Eigen::Matrix<double, 3, 4> CalibrationSensitivity(const Pose2& X_VP) const;
+  Eigen::Matrix<double, 3, 4> CalibrationSensitivity(const Pose2& X_VP, int max_columns_per_block = 16) const;
 
  private:
+  Eigen::Matrix<double, 3, 4> CalibrationSensitivity(const FrameView& view, const Pose2& X_VP) const;
   // Image features (stripe rows at the view's columns, then edge columns) predicted
   // for pose `X_VP` seen by `camera`; nullopt if a feature leaves the view.
   bool Features(const RangeCamera& camera, const FrameView& view, const Pose2& X_VP, Eigen::VectorXd* z) const;

@@ -42,7 +42,10 @@ struct RenderParams {
   double peak_at_1m{220.0};           ///< stripe peak (DN, red channel) at 1 m, normal incidence
   double range_falloff_exponent{1.0}; ///< peak ~ (1 m / r)^exponent
   double speckle_contrast{0.15};      ///< std of the multiplicative speckle
-  double speckle_correlation_px{2.0}; ///< correlation length of the speckle along the stripe
+  /// Std of the speckle field's Gaussian autocorrelation (along and across the stripe);
+  /// 0.7 px with contrast 0.15 gives the stripe-centre noise row_sigma_px = 0.1 px
+  /// (docs/sim-render.md, "Stripe-centre noise").
+  double speckle_correlation_px{0.7};
   double read_noise_dn{1.5};          ///< sensor read noise std, every channel
   double ambient{0.35};               ///< ambient light level for the scene (0..1)
   double red_in_scene{0.25};          ///< red content of the scene's colours (0..1)
@@ -53,6 +56,10 @@ struct RenderParams {
 struct SceneParams {
   int load_boxes{3};              ///< random boxes on the deck
   double load_overhang_max_m{0.03};  ///< how far a box may overhang the front edge
+  /// How far the overhanging front of a box (a sagging sack, a bent carton) may hang
+  /// below the deck top; it crosses the laser plane when it reaches below
+  /// camera.laser_height_m (0: boxes keep their bottoms on the deck top).
+  double load_drop_max_m{0.0};
   int red_distractors{1};         ///< red objects in view beside the pallet
   int glints{2};                  ///< specular glints on the floor or load
   double wear_sigma_m{0.0};       ///< std of block width and bevel deviation (worn pallet)

@@ -1,0 +1,213 @@
+// palletdock accuracy: perception against the physical limit (issue 4). Renders frames
+// of the pallet at known poses over the working range, runs perception on each, and
+// compares the best hypothesis' errors with the measurement model, the Cramer-Rao
+// bound and the covariance perception itself reported; then fits std ~ range^k.
+#include <Eigen/Core>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <sstream>
+
+#include "command_registry.h"
+#include "palletdock/model/scenario.h"
+#include "palletdock/perception/pipeline.h"
+#include "palletdock/sim/renderer.h"
+
+namespace palletdock::apps {
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+struct Options {
+  std::string scenario{"scenarios/default.json"};
+  std::string ranges{"1,1.5,2,2.5,3,3.5,4"};
+  int frames{200};
+  double lateral_m{0.0};
+  double yaw_deg{0.0};
+  std::uint64_t seed{1};
+  std::string roi{"prior"};
+  bool calibration_error{false};
+  double jitter_m{0.003};
+  std::string json_out{};
+};
+
+// Every block assigned a segment whose columns are mostly that block's (face or
+// bevel), and every block with a face in view assigned.
+bool TrueAssignment(const PoseHypothesis& h, const perception::PerceptionDetails& d, const sim::FrameTruth& truth) {
+  for (int j = 0; j < static_cast<int>(h.segment_of_block.size()); ++j) {
+    int face_columns = 0;
+    for (const sim::ColumnTruth& c : truth.columns) face_columns += c.block == j && c.label == sim::SurfaceLabel::kBlockFace;
+    const int k = h.segment_of_block[j];
+    if (k < 0) {
+      if (face_columns >= 3) return false;
+      continue;
+    }
+    const perception::Segment& s = d.segments[k];
+    int own = 0;
+    for (int i = s.first; i <= s.last; ++i) {
+      const sim::ColumnTruth& c = truth.columns[static_cast<std::size_t>(d.peaks[i].u_px)];
+      own += c.block == j && (c.label == sim::SurfaceLabel::kBlockFace || c.label == sim::SurfaceLabel::kBevel);
+    }
+    if (2 * own <= s.Samples()) return false;
+  }
+  return true;
+}
+
+double LogSlope(const std::vector<double>& x, const std::vector<double>& y) {
+  double mx = 0, my = 0;
+  const double n = static_cast<double>(x.size());
+  for (std::size_t i = 0; i < x.size(); ++i) mx += std::log(x[i]) / n, my += std::log(y[i]) / n;
+  double sxy = 0, sxx = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    sxy += (std::log(x[i]) - mx) * (std::log(y[i]) - my);
+    sxx += (std::log(x[i]) - mx) * (std::log(x[i]) - mx);
+  }
+  return sxx > 0 ? sxy / sxx : std::nan("");
+}
+
+nlohmann::json Xyt(const Eigen::Vector3d& v) { return {{"x_m", v(0)}, {"y_m", v(1)}, {"theta_rad", v(2)}}; }
+
+int Run(const Options& o) {
+  Scenario s = LoadScenario(o.scenario);
+  s.sensor_noise.calibration_error = o.calibration_error;
+  std::vector<double> ranges;
+  {
+    std::stringstream ss(o.ranges);
+    std::string item;
+    while (std::getline(ss, item, ',')) ranges.push_back(std::stod(item));
+  }
+  const MeasurementModel model = s.MakeMeasurementModel();
+  const perception::Perception perception(s.camera, s.pallet, s.sensor_noise);
+  std::printf("palletdock accuracy: scenario %s (%s), %d frames per range, lateral %.3f m, yaw %.1f deg, seed %llu,\n"
+              "  roi %s, jitter %.1f mm, calibration error %s; errors of the best hypothesis against the truth\n",
+              s.name.c_str(), o.scenario.c_str(), o.frames, o.lateral_m, o.yaw_deg,
+              static_cast<unsigned long long>(o.seed), o.roi.c_str(), 1e3 * o.jitter_m, o.calibration_error ? "on" : "off");
+  std::printf("  std/crlb and reported/std per component; mm for x and y, mrad for theta\n\n");
+  std::printf("%5s %5s | %7s %7s %7s | %6s %6s %7s | %6s %6s %7s | %5s %5s %5s | %5s %5s %5s | %6s %6s | %6s\n", "range",
+              "valid", "bias x", "bias y", "bias th", "std x", "std y", "std th", "crlb x", "crlb y", "crlb th", "s/c x",
+              "s/c y", "s/c t", "r/s x", "r/s y", "r/s t", "misas", "row px", "ms");
+  nlohmann::json rows = nlohmann::json::array();
+  std::vector<double> rs, sx, sy, st;
+  for (std::size_t ri = 0; ri < ranges.size(); ++ri) {
+    const double r = ranges[ri];
+    const Pose2 X{r, o.lateral_m, o.yaw_deg * kDeg};
+    const std::uint64_t trial = o.seed * 1000 + ri;
+    const sim::Scene scene(s, trial);
+    const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, trial), s.render);
+    const MeasurementPrediction pred = model.Predict(X);
+    const MeasurementPrediction crlb = model.CramerRaoBound(X);
+    Gaussian3 prior;
+    prior.mean = X.Vector();
+    prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
+    std::vector<Eigen::Vector3d> errors;
+    Eigen::Vector3d reported = Eigen::Vector3d::Zero();
+    int misassociated = 0;
+    double row2 = 0.0;
+    int rown = 0;
+    std::vector<double> times;
+    std::mt19937_64 rng(trial);
+    std::normal_distribution<double> n01(0.0, 1.0);
+    for (int f = 0; f < o.frames; ++f) {
+      // Each frame's pose jittered by a few pixels' footprint, so the edges' pixel
+      // quantisation varies from frame to frame as over real poses.
+      std::uniform_real_distribution<double> jit(-o.jitter_m, o.jitter_m);
+      const Pose2 Xf{X.x + jit(rng), X.y + jit(rng), X.theta + jit(rng) / 0.35};
+      const sim::RenderedFrame frame = renderer.Render(Xf, trial * 100000 + f);
+      perception::PerceptionDetails d;
+      std::optional<Gaussian3> p;
+      if (o.roi == "prior") {  // a prediction off the truth by its own covariance, as a filter's would be
+        p = prior;
+        p->mean = Xf.Vector();
+        for (int k = 0; k < 3; ++k) p->mean(k) += std::sqrt(prior.covariance(k, k)) * n01(rng);
+      }
+      const Observation obs = perception.Process(frame.image, p, &d);
+      times.push_back(obs.processing_time_s);
+      for (const perception::StripePeak& pk : d.peaks) {
+        const sim::ColumnTruth& c = frame.truth.columns[static_cast<std::size_t>(pk.u_px)];
+        if (c.label != sim::SurfaceLabel::kBlockFace || pk.saturated || std::abs(pk.v_px - c.row_px) > 1.0) continue;
+        row2 += (pk.v_px - c.row_px) * (pk.v_px - c.row_px);
+        ++rown;
+      }
+      if (!obs.HasPose()) continue;
+      const PoseHypothesis& h = obs.hypotheses.front();
+      errors.emplace_back(h.X_VP.x - Xf.x, h.X_VP.y - Xf.y, WrapAngle(h.X_VP.theta - Xf.theta));
+      reported += h.covariance.diagonal().cwiseSqrt();
+      misassociated += !TrueAssignment(h, d, frame.truth);
+    }
+    const int valid = static_cast<int>(errors.size());
+    Eigen::Vector3d bias = Eigen::Vector3d::Zero(), sd = Eigen::Vector3d::Zero();
+    for (const auto& e : errors) bias += e / std::max(1, valid);
+    for (const auto& e : errors) sd += (e - bias).cwiseAbs2() / std::max(1, valid - 1);
+    sd = sd.cwiseSqrt();
+    reported /= std::max(1, valid);
+    const Eigen::Vector3d model_sd = pred.Covariance(1).diagonal().cwiseSqrt();
+    const Eigen::Vector3d crlb_sd = crlb.random.diagonal().cwiseSqrt();
+    std::sort(times.begin(), times.end());
+    const double median_ms = times.empty() ? 0.0 : 1e3 * times[times.size() / 2];
+    const double mis_rate = valid > 0 ? static_cast<double>(misassociated) / valid : 0.0;
+    const double row_rms = rown > 0 ? std::sqrt(row2 / rown) : 0.0;
+    std::printf("%5.2f %5d | %7.3f %7.3f %7.3f | %6.3f %6.3f %7.3f | %6.3f %6.3f %7.3f | %5.2f %5.2f %5.2f | %5.2f %5.2f %5.2f | %6.3f %6.3f | %6.2f\n",
+                r, valid, 1e3 * bias(0), 1e3 * bias(1), 1e3 * bias(2), 1e3 * sd(0), 1e3 * sd(1), 1e3 * sd(2),
+                1e3 * crlb_sd(0), 1e3 * crlb_sd(1), 1e3 * crlb_sd(2), sd(0) / crlb_sd(0), sd(1) / crlb_sd(1),
+                sd(2) / crlb_sd(2), reported(0) / sd(0), reported(1) / sd(1), reported(2) / sd(2), mis_rate, row_rms,
+                median_ms);
+    rows.push_back({{"range_m", r},
+                    {"frames", o.frames},
+                    {"valid", valid},
+                    {"bias", Xyt(bias)},
+                    {"std", Xyt(sd)},
+                    {"model_std", Xyt(model_sd)},
+                    {"crlb_std", Xyt(crlb_sd)},
+                    {"reported_std", Xyt(reported)},
+                    {"misassociation_rate", mis_rate},
+                    {"row_rms_px", row_rms},
+                    {"median_time_s", median_ms * 1e-3}});
+    if (valid > 1) rs.push_back(r), sx.push_back(sd(0)), sy.push_back(sd(1)), st.push_back(sd(2));
+  }
+  const double ex = LogSlope(rs, sx), ey = LogSlope(rs, sy), et = LogSlope(rs, st);
+  std::printf("\nexponents of std against range: x %.2f, y %.2f, theta %.2f (seed: r^2, r, r^2.5)\n", ex, ey, et);
+  std::printf("(model std = the measurement model's one-frame std incl. its calibration term when on; row px = rms\n"
+              " stripe-row error of the block-face columns against the truth; ms = median processing time)\n");
+  if (!o.json_out.empty()) {
+    const nlohmann::json out{{"scenario", s.name},
+                             {"frames", o.frames},
+                             {"lateral_m", o.lateral_m},
+                             {"yaw_rad", o.yaw_deg * kDeg},
+                             {"seed", o.seed},
+                             {"calibration_error", o.calibration_error},
+                             {"ranges", rows},
+                             {"exponents", {{"x", ex}, {"y", ey}, {"theta", et}}}};
+    std::ofstream(o.json_out) << out.dump(2) << "\n";
+    std::printf("wrote %s\n", o.json_out.c_str());
+  }
+  return 0;
+}
+
+const CommandRegistration kRegistration("accuracy", [](CLI::App& app, int* exit_code) {
+  auto opts = std::make_shared<Options>();
+  CLI::App* cmd = app.add_subcommand("accuracy", "perception on rendered frames against the Cramer-Rao bound");
+  cmd->add_option("--scenario", opts->scenario, "scenario file")->capture_default_str();
+  cmd->add_option("--ranges", opts->ranges, "comma-separated ranges, m")->capture_default_str();
+  cmd->add_option("--frames", opts->frames, "frames per range")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--lateral", opts->lateral_m, "lateral offset of the pallet, m")->capture_default_str();
+  cmd->add_option("--yaw", opts->yaw_deg, "pallet yaw, deg")->capture_default_str();
+  cmd->add_option("--seed", opts->seed, "seed of scenes, cameras and noise")->capture_default_str();
+  cmd->add_option("--roi", opts->roi, "prior: ROI from a prediction off the truth by N(0, diag(3 cm, 3 cm, 2 deg)^2); "
+                                      "band: the whole 1-4 m band")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"prior", "band"}));
+  cmd->add_option("--jitter", opts->jitter_m, "per-frame pose jitter half-width, m (theta: this over 0.35 m)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--calibration-error", opts->calibration_error,
+                "render with the scenario's calibration error (off: the CRLB study)");
+  cmd->add_option("--json", opts->json_out, "also write the results as JSON");
+  cmd->callback([opts, exit_code] { *exit_code = Run(*opts); });
+});
+
+}  // namespace
+}  // namespace palletdock::apps

@@ -1,0 +1,1 @@
+palletdock_library(estimator DEPS palletdock::model)

@@ -1,0 +1,163 @@
+/// @file
+/// Consistency of the estimator, measured: Monte Carlo trials along random approaches
+/// (truth sampled from the prior, the vehicle moved with sampled execution error,
+/// odometry with its own noise into Predict, one observation per frame from a
+/// pluggable source), reporting the normalised estimation error squared (NEES) per
+/// step and overall against the two-sided chi-square band, the rate at which the true
+/// association holds the top weight, and the RMS error. The source may sample from the
+/// measurement model (ModelObservationSource, no rendering) or render frames and run
+/// perception. Also: the chi-square distribution function and its quantile.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "palletdock/estimator/estimator.h"
+#include "palletdock/model/belief.h"
+#include "palletdock/model/measurement_model.h"
+#include "palletdock/model/observation.h"
+#include "palletdock/model/scenario.h"
+
+namespace palletdock::estimator {
+
+/// P(X <= x) for X ~ chi-square(dof): the regularised lower incomplete gamma
+/// P(dof/2, x/2) (series below a+1, Lentz continued fraction above; ~1e-14 relative).
+/// @throws ValidationError if dof <= 0 or x is not finite.
+double ChiSquareCdf(double x, double dof);
+
+/// The p-quantile of chi-square(dof): the x with ChiSquareCdf(x, dof) = p, by
+/// safeguarded Newton iteration from the Wilson-Hilferty guess (to ~1e-12 relative).
+/// @throws ValidationError if p is not in (0, 1) or dof <= 0.
+double ChiSquareQuantile(double p, double dof);
+
+/// The Wilson-Hilferty approximation of the same quantile:
+/// dof (1 - 2/(9 dof) + z sqrt(2/(9 dof)))^3, z the standard normal p-quantile.
+double ChiSquareQuantileWilsonHilferty(double p, double dof);
+
+/// The standard normal p-quantile (Acklam's rational approximation, refined by one
+/// Halley step; ~1e-15 relative).
+double NormalQuantile(double p);
+
+/// Two-sided `probability` band of the mean of `samples` independent chi-square(dof)
+/// variables: [q((1-p)/2, n dof), q((1+p)/2, n dof)] / n.
+std::array<double, 2> MeanChiSquareBand(double probability, double dof, int samples);
+
+/// What the source is told about one frame.
+struct FrameContext {
+  int trial{0};
+  int step{0};              ///< stop along the approach
+  int frame{0};             ///< frame index at the stop
+  std::uint64_t sequence{0};
+  double time_s{0.0};
+  Pose2 true_X_VP{};        ///< the truth (for a simulator, never for the filter)
+  const Belief* belief{nullptr};  ///< the predicted belief (roi) before the update
+};
+
+/// One frame's observation and which hypothesis is the true association (-1: none).
+struct SourcedObservation {
+  Observation observation{};
+  int true_hypothesis{-1};
+};
+
+class ObservationSource {
+ public:
+  virtual ~ObservationSource() = default;
+  /// Called before each trial, e.g. to draw the trial's calibration error.
+  virtual void BeginTrial(int trial, std::mt19937_64& rng) = 0;
+  virtual SourcedObservation Observe(const FrameContext& frame, std::mt19937_64& rng) = 0;
+};
+
+/// Samples observations from the measurement model at the true pose, without
+/// rendering: z = X + S(X) delta_c + v, v ~ N(0, Predict(X).random) drawn per frame,
+/// delta_c ~ N(0, Sigma_c) drawn once per trial (zero if the model's noise has
+/// calibration_error false); the hypothesis covariance reported is Predict(X).random.
+/// With probability decoy_probability a frame also carries a wrong association: the
+/// pose shifted by +-decoy_shift_m along the pallet's y axis (an outer block taken for
+/// the middle one), log-likelihood lower by decoy_log_likelihood_gap; order shuffled.
+class ModelObservationSource final : public ObservationSource {
+ public:
+  struct Options {
+    double decoy_probability{0.5};
+    double decoy_shift_m{0.35};
+    double decoy_log_likelihood_gap{0.0};
+  };
+  /// `model` must outlive the source.
+  ModelObservationSource(const MeasurementModel& model, const Options& options);
+  void BeginTrial(int trial, std::mt19937_64& rng) override;
+  SourcedObservation Observe(const FrameContext& frame, std::mt19937_64& rng) override;
+
+ private:
+  const MeasurementModel& model_;
+  Options options_;
+  Eigen::Vector4d calibration_error_{Eigen::Vector4d::Zero()};
+};
+
+struct ConsistencyOptions {
+  /// Where the true initial pose comes from: the scenario's own uniform distribution
+  /// (InitialUncertainty: nominal +- half_range), or the Gaussian prior the estimator
+  /// starts from (whose tails reach beyond the gate: about 1 trial in 1000 starts with
+  /// every frame gated out, is lost and reinitialises from a frame).
+  enum class Truth { kUniform, kGaussianPrior };
+  Truth truth{Truth::kUniform};
+  int trials{200};
+  int steps{6};            ///< stops along the approach, the first at the start
+  int frames_per_step{3};  ///< frames fused at each stop
+  double final_distance_m{-1.0};  ///< distance of the last stop; < 0: scenario.docking_distance_m
+  double frame_period_s{0.1};
+  double band_probability{0.95};
+  std::uint64_t seed{1};
+  /// @throws ValidationError naming the field.
+  void Validate() const;
+};
+
+struct StepStatistics {
+  int step{0};
+  int samples{0};                ///< trials contributing
+  double distance_m{0.0};        ///< mean true distance to the pallet at the stop
+  double nees_top{0.0};          ///< mean NEES of the highest-weight component
+  double nees_mixture{0.0};      ///< mean NEES of the moment-matched mixture
+  std::array<double, 2> band{};  ///< band of the mean for 3 * samples dof
+  bool in_band{false};           ///< nees_top inside the band
+  double true_association_top_rate{0.0};
+  Eigen::Vector3d rms{Eigen::Vector3d::Zero()};  ///< of the top component's error (m, m, rad)
+};
+
+struct ConsistencyReport {
+  std::vector<StepStatistics> steps{};
+  int trials{0};
+  /// Mean over steps of the per-step mean NEES of the top component; every step mean
+  /// is over `trials` NEES values, so the band is that of 3 * trials dof (conservative
+  /// for the mean over correlated steps).
+  double nees_mean{0.0};
+  double nees_mixture_mean{0.0};
+  std::array<double, 2> nees_band{};
+  double fraction_in_band{0.0};            ///< of the steps
+  double true_association_top_rate{0.0};   ///< of the trials, at the last step
+  Eigen::Vector3d rms{Eigen::Vector3d::Zero()};  ///< over all steps and trials
+  int lost_trials{0};                      ///< trials that ended with the track lost
+};
+
+/// Runs options.trials seeded trials (trial t uses mt19937_64(seed + t)): the
+/// truth X_VP drawn as options.truth says, the estimator started from
+/// scenario.initial.Prior(); at each stop the estimator fuses
+/// frames_per_step observations from `source`, the NEES of its top component and of its
+/// moment-matched mixture are recorded, and the vehicle moves toward the posture in
+/// front of the estimated pallet (distance decreasing linearly to final_distance_m,
+/// heading along the pallet's axis), with an execution error ~ N(0,
+/// ControlCovariance(execution_noise, u)) and an odometry reading with error ~ N(0,
+/// ControlCovariance(odometry_noise, u)) given to Predict with that Q_u.
+/// The true association history is "prior" followed by the label of each frame's true
+/// hypothesis; it holds the top at the end when it is the top component's label.
+/// @throws ValidationError if the options or the scenario are invalid.
+ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOptions& estimator_options,
+                                 const ConsistencyOptions& options, ObservationSource& source);
+
+/// The report as JSON: `nees_mean`, `nees_mixture_mean`, `nees_band: [lo, hi]`,
+/// `fraction_in_band`, `true_association_top_rate`, `rms: [x_m, y_m, theta_rad]`,
+/// `trials`, `lost_trials`, and `steps[]` with the per-step fields of StepStatistics.
+std::string ConsistencyReportToJson(const ConsistencyReport& report);
+
+}  // namespace palletdock::estimator

@@ -1,0 +1,151 @@
+/// @file
+/// The palletdock estimator (BRIEF section 6): an extended Kalman filter on the
+/// relative posture x = X_VP = (x_m, y_m, theta_rad) of the pallet in the vehicle
+/// frame, run as a Gaussian mixture with one component per surviving association
+/// history. Predict uses the motion model of model/motion.h with the odometry's Q_u;
+/// update uses each of an observation's pose hypotheses as a direct pose measurement
+/// z = x + v (H = I, theta innovation wrapped). docs/estimator.md gives the equations.
+///
+/// Measurement noise. Perception reports, per hypothesis, the covariance of the
+/// frame's random (pixel) noise. The calibration error of the camera (the model's
+/// systematic term) is the same in every frame of a run, so it does not average out;
+/// `EstimatorOptions::systematic` says how the filter treats it:
+///  - kIgnore: R = hypothesis covariance. Overconfident whenever calibration matters.
+///  - kWhite: R = hypothesis covariance + S Sigma_c S^T (the model's systematic term at
+///    the component's predicted pose), as if it were independent between frames.
+///    Consistent for a single frame; with k frames the filter divides the calibration
+///    error by k and the NEES grows with k.
+///  - kConsider (default): the four calibration parameters c ~ N(0, Sigma_c) are
+///    consider parameters of a Schmidt-Kalman filter: z = x + S(x) c + v_random, the
+///    filter keeps each component's cross-covariance P_xc, never updates c and so
+///    models the calibration error as fully correlated across all frames of a run,
+///    at one posture and across postures (with the posture-dependent sensitivity S).
+///    The pose covariance then includes what the calibration error contributes, and
+///    the NEES stays at its nominal value however many frames are fused.
+/// kWhite and kConsider need the measurement model; S = CalibrationSensitivity(x).
+#pragma once
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "palletdock/estimator/mixture_reduction.h"
+#include "palletdock/model/belief.h"
+#include "palletdock/model/gaussian.h"
+#include "palletdock/model/measurement_model.h"
+#include "palletdock/model/motion.h"
+#include "palletdock/model/observation.h"
+
+namespace palletdock::estimator {
+
+enum class SystematicNoise { kIgnore, kWhite, kConsider };
+
+/// "ignore", "white" or "consider".
+const char* ToString(SystematicNoise treatment);
+
+struct EstimatorOptions {
+  /// Gate: a hypothesis is used by a component only if its squared Mahalanobis
+  /// distance from the prediction is below the chi-square (3 dof) quantile of this.
+  double gate_probability{0.999};
+  ReductionOptions reduction{};
+  /// Multiply each child's weight by the hypothesis's own probability, its
+  /// log_likelihood normalised over the observation's hypotheses (softmax). false:
+  /// every hypothesis of an observation is a priori equally likely.
+  bool use_hypothesis_likelihood{true};
+  /// Probability that an observation's hypotheses are all false (clutter, a reflection
+  /// taken for the pallet). When > 0, each component also spawns a "missed" child
+  /// (label suffix "|-") that keeps its prediction, weighted by clutter_probability *
+  /// clutter_density against (1 - clutter_probability) * likelihood for the others.
+  double clutter_probability{0.0};
+  double clutter_density{1.0};  ///< density of a false pose measurement, 1/(m^2 rad)
+  /// A lost track is flagged after this many consecutive frames that did not update
+  /// (no pallet in view, or every hypothesis gated out).
+  int max_consecutive_misses{5};
+  /// When the track is lost, the next observation with a pose reinitialises from it.
+  bool reinitialise_when_lost{true};
+  SystematicNoise systematic{SystematicNoise::kConsider};
+  /// Extra process noise added per second of prediction, diagonal (m^2/s, m^2/s, rad^2/s).
+  Eigen::Vector3d process_noise_per_s{Eigen::Vector3d::Zero()};
+
+  /// Ceres style: false and a message naming the field and the value if invalid.
+  bool IsValid(std::string* error) const;
+  /// @throws ValidationError (field `estimator_options.<name>`) if invalid.
+  void Validate() const;
+};
+
+/// What one Update did.
+struct UpdateSummary {
+  enum class Outcome {
+    kUpdated,       ///< at least one hypothesis used
+    kInitialised,   ///< the mixture was (re)initialised from the hypotheses
+    kPredictOnly,   ///< no pose in the observation: the prediction stands
+    kAllGated,      ///< every hypothesis was gated out by every component
+  };
+  Outcome outcome{Outcome::kPredictOnly};
+  int children{0};  ///< components spawned (before reduction)
+  int gated{0};     ///< (component, hypothesis) pairs rejected by the gate
+  int pruned{0};
+  int merged{0};
+  std::string message{};
+};
+
+const char* ToString(UpdateSummary::Outcome outcome);
+
+class Estimator {
+ public:
+  /// `prior`: the initial belief (e.g. scenario.initial.Prior()); nullopt: initialise
+  /// from the first observation with a pose. `model` must outlive the estimator; it
+  /// may be null only with SystematicNoise::kIgnore.
+  /// @throws ValidationError if the options, the prior or the time are invalid, or
+  /// the systematic treatment needs a model and none is given.
+  Estimator(const EstimatorOptions& options, const std::optional<Gaussian3>& prior,
+            const MeasurementModel* model = nullptr, double time_s = 0.0);
+
+  /// Moves every component through the motion model with the odometry control `u`
+  /// (vehicle frame at the start of the motion) and its covariance Q_u
+  /// (ControlCovariance(scenario.odometry_noise, u, path_length)), adds Q_w and
+  /// options.process_noise_per_s * dt_s, and advances the time by dt_s.
+  /// @throws ValidationError (fields `control.*`, `Q_u`, `Q_w`, `dt_s`) if a number is not
+  /// finite, a covariance is not symmetric positive semi-definite or dt_s < 0; the
+  /// estimator is then unchanged.
+  void Predict(const Control& u, const Eigen::Matrix3d& Q_u, double dt_s,
+               const Eigen::Matrix3d& Q_w = Eigen::Matrix3d::Zero());
+
+  /// Fuses one frame's observation (already predicted to its time).
+  /// @throws ValidationError (fields `observation.*`) if its time is not finite or earlier
+  /// than the belief's, status ok with no hypothesis, or a hypothesis has a non-finite
+  /// pose or log-likelihood or a covariance that is not positive definite; the
+  /// estimator is then unchanged.
+  UpdateSummary Update(const Observation& observation);
+
+  const Belief& belief() const { return state_.belief; }
+  bool initialised() const { return !state_.belief.mixture.components.empty(); }
+  int consecutive_misses() const { return state_.misses; }
+  /// Per component (same order as belief().mixture), the pose-calibration
+  /// cross-covariance (zero unless SystematicNoise::kConsider).
+  const std::vector<CalibrationCross>& calibration_cross() const { return state_.cross; }
+  const EstimatorOptions& options() const { return options_; }
+
+ private:
+  struct State {
+    Belief belief{};
+    std::vector<CalibrationCross> cross{};
+    int misses{0};
+  };
+  // Components from an observation's hypotheses alone.
+  void Initialise(const Observation& observation, const std::vector<double>& log_p, State* s) const;
+  void Miss(const std::string& why, State* s) const;
+  Eigen::Matrix<double, 3, 4> Sensitivity(const Eigen::Vector3d& x) const;
+
+  EstimatorOptions options_;
+  const MeasurementModel* model_{nullptr};
+  Eigen::Vector4d calibration_variance_{Eigen::Vector4d::Zero()};
+  double gate_d2_{0.0};
+  State state_{};
+};
+
+/// The label of a child: `parent|hypothesis` ("h<index>" for an unnamed hypothesis).
+std::string ChildLabel(const std::string& parent, const std::string& hypothesis, std::size_t index);
+
+}  // namespace palletdock::estimator

@@ -1,0 +1,365 @@
+#include "palletdock/estimator/estimator.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <sstream>
+
+#include "palletdock/estimator/consistency.h"
+#include "palletdock/model/se2.h"
+
+namespace palletdock::estimator {
+
+namespace {
+
+std::string Num(double v) {
+  std::ostringstream os;
+  os.precision(9);
+  os << v;
+  return os.str();
+}
+
+// Finite, symmetric (relative 1e-9), eigenvalues >= -1e-12 * scale.
+void ValidatePsd(const Eigen::Matrix3d& c, const std::string& field) {
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      if (!std::isfinite(c(i, j)))
+        throw ValidationError(field + "[" + std::to_string(i) + "][" + std::to_string(j) + "]",
+                              "not finite (" + Num(c(i, j)) + ")");
+  const double scale = c.cwiseAbs().maxCoeff();
+  for (int i = 0; i < 3; ++i)
+    for (int j = i + 1; j < 3; ++j)
+      if (std::abs(c(i, j) - c(j, i)) > 1e-9 * scale)
+        throw ValidationError(field, "not symmetric: [" + std::to_string(i) + "][" + std::to_string(j) + "]=" +
+                                         Num(c(i, j)) + " but [" + std::to_string(j) + "][" + std::to_string(i) +
+                                         "]=" + Num(c(j, i)));
+  const double min_ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(c).eigenvalues()(0);
+  if (min_ev < -1e-12 * scale)
+    throw ValidationError(field, "not positive semi-definite (smallest eigenvalue " + Num(min_ev) + ")");
+}
+
+void ValidateFinite(double v, const std::string& field) {
+  if (!std::isfinite(v)) throw ValidationError(field, "not finite (" + Num(v) + ")");
+}
+
+Eigen::Matrix3d Symmetric(const Eigen::Matrix3d& m) { return 0.5 * (m + m.transpose()); }
+
+// log(sum(exp(v))).
+double LogSumExp(const std::vector<double>& v) {
+  double m = -std::numeric_limits<double>::infinity();
+  for (const double x : v) m = std::max(m, x);
+  if (!std::isfinite(m)) return m;
+  double s = 0.0;
+  for (const double x : v) s += std::exp(x - m);
+  return m + std::log(s);
+}
+
+// The hypotheses' own log-probabilities (softmax of their log-likelihoods, or uniform).
+std::vector<double> HypothesisLogProbabilities(const Observation& o, bool use_likelihood) {
+  std::vector<double> lp(o.hypotheses.size());
+  for (std::size_t j = 0; j < lp.size(); ++j) lp[j] = use_likelihood ? o.hypotheses[j].log_likelihood : 0.0;
+  const double lse = LogSumExp(lp);
+  for (double& v : lp) v -= lse;
+  return lp;
+}
+
+void ValidateObservation(const Observation& o, double belief_time_s) {
+  ValidateFinite(o.time_s, "observation.time_s");
+  if (o.time_s < belief_time_s)
+    throw ValidationError("observation.time_s", Num(o.time_s) + " is earlier than the belief's time " +
+                                                    Num(belief_time_s) + " (negative time step)");
+  if (o.status == ObservationStatus::kOk && o.hypotheses.empty())
+    throw ValidationError("observation.hypotheses", "empty although the status is ok");
+  if (!o.HasPose()) return;
+  for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
+    const PoseHypothesis& h = o.hypotheses[j];
+    const std::string f = "observation.hypotheses[" + std::to_string(j) + "]";
+    ValidateFinite(h.X_VP.x, f + ".X_VP.x");
+    ValidateFinite(h.X_VP.y, f + ".X_VP.y");
+    ValidateFinite(h.X_VP.theta, f + ".X_VP.theta");
+    ValidateFinite(h.log_likelihood, f + ".log_likelihood");
+    ValidateCovariance(h.covariance, f + ".covariance");
+  }
+}
+
+}  // namespace
+
+const char* ToString(SystematicNoise t) {
+  switch (t) {
+    case SystematicNoise::kIgnore: return "ignore";
+    case SystematicNoise::kWhite: return "white";
+    case SystematicNoise::kConsider: return "consider";
+  }
+  return "unknown";
+}
+
+const char* ToString(UpdateSummary::Outcome o) {
+  switch (o) {
+    case UpdateSummary::Outcome::kUpdated: return "updated";
+    case UpdateSummary::Outcome::kInitialised: return "initialised";
+    case UpdateSummary::Outcome::kPredictOnly: return "predict_only";
+    case UpdateSummary::Outcome::kAllGated: return "all_gated";
+  }
+  return "unknown";
+}
+
+bool EstimatorOptions::IsValid(std::string* error) const {
+  std::ostringstream os;
+  std::string reduction_error;
+  if (!(gate_probability > 0.0 && gate_probability < 1.0))
+    os << "gate_probability: must be in (0, 1) (" << gate_probability << ")";
+  else if (!reduction.IsValid(&reduction_error))
+    os << reduction_error;
+  else if (!(std::isfinite(clutter_probability) && clutter_probability >= 0.0 && clutter_probability < 1.0))
+    os << "clutter_probability: must be in [0, 1) (" << clutter_probability << ")";
+  else if (!(std::isfinite(clutter_density) && clutter_density > 0.0))
+    os << "clutter_density: must be finite and > 0 (" << clutter_density << ")";
+  else if (max_consecutive_misses < 1)
+    os << "max_consecutive_misses: must be >= 1 (" << max_consecutive_misses << ")";
+  else if (systematic != SystematicNoise::kIgnore && systematic != SystematicNoise::kWhite &&
+           systematic != SystematicNoise::kConsider)
+    os << "systematic: unknown treatment (" << static_cast<int>(systematic) << ")";
+  else
+    for (int i = 0; i < 3; ++i)
+      if (!(std::isfinite(process_noise_per_s(i)) && process_noise_per_s(i) >= 0.0)) {
+        os << "process_noise_per_s[" << i << "]: must be finite and >= 0 (" << process_noise_per_s(i) << ")";
+        break;
+      }
+  if (os.str().empty()) return true;
+  if (error != nullptr) *error = os.str();
+  return false;
+}
+
+void EstimatorOptions::Validate() const {
+  std::string error;
+  if (IsValid(&error)) return;
+  const auto colon = error.find(": ");
+  throw ValidationError("estimator_options." + error.substr(0, colon), error.substr(colon + 2));
+}
+
+std::string ChildLabel(const std::string& parent, const std::string& hypothesis, std::size_t index) {
+  std::string h = hypothesis;
+  if (h.empty()) h.append("h").append(std::to_string(index));
+  if (parent.empty()) return h;
+  std::string out = parent;
+  out.append("|").append(h);
+  return out;
+}
+
+Estimator::Estimator(const EstimatorOptions& options, const std::optional<Gaussian3>& prior,
+                     const MeasurementModel* model, double time_s)
+    : options_(options), model_(model) {
+  options_.Validate();
+  ValidateFinite(time_s, "time_s");
+  if (options_.systematic != SystematicNoise::kIgnore && model_ == nullptr)
+    throw ValidationError("estimator_options.systematic",
+                          std::string("treatment '") + ToString(options_.systematic) + "' needs a measurement model");
+  if (model_ != nullptr && model_->noise().calibration_error) {
+    const SensorNoise& n = model_->noise();
+    calibration_variance_ << n.baseline_sigma_m * n.baseline_sigma_m, n.tilt_sigma_rad * n.tilt_sigma_rad,
+        n.focal_sigma_px * n.focal_sigma_px, n.yaw_sigma_rad * n.yaw_sigma_rad;
+  }
+  gate_d2_ = ChiSquareQuantile(options_.gate_probability, 3.0);
+  state_.belief.time_s = time_s;
+  if (prior) {
+    prior->Validate("prior");
+    state_.belief.mixture.components.push_back({1.0, *prior, "prior"});
+    state_.cross.push_back(CalibrationCross::Zero());
+    state_.belief.roi = *prior;
+  }
+}
+
+Eigen::Matrix<double, 3, 4> Estimator::Sensitivity(const Eigen::Vector3d& x) const {
+  if (options_.systematic == SystematicNoise::kIgnore || calibration_variance_.isZero())
+    return Eigen::Matrix<double, 3, 4>::Zero();
+  return model_->CalibrationSensitivity(Pose2::FromVector(x));
+}
+
+void Estimator::Predict(const Control& u, const Eigen::Matrix3d& Q_u, double dt_s, const Eigen::Matrix3d& Q_w) {
+  ValidateFinite(u.tx_m, "control.tx_m");
+  ValidateFinite(u.ty_m, "control.ty_m");
+  ValidateFinite(u.phi_rad, "control.phi_rad");
+  ValidatePsd(Q_u, "Q_u");
+  ValidatePsd(Q_w, "Q_w");
+  ValidateFinite(dt_s, "dt_s");
+  if (dt_s < 0.0) throw ValidationError("dt_s", "negative time step (" + Num(dt_s) + ")");
+
+  State next = state_;
+  const Eigen::Matrix3d q_w = Q_w + Eigen::Matrix3d(options_.process_noise_per_s.asDiagonal()) * dt_s;
+  for (std::size_t i = 0; i < next.belief.mixture.components.size(); ++i) {
+    Gaussian3& g = next.belief.mixture.components[i].gaussian;
+    const Eigen::Matrix3d F = MotionJacobianState(g.mean, u);
+    const Eigen::Matrix3d G = MotionJacobianControl(g.mean, u);
+    g.mean = MoveRelativePose(g.mean, u);
+    g.covariance = Symmetric(F * g.covariance * F.transpose() + G * Q_u * G.transpose() + q_w);
+    next.cross[i] = F * next.cross[i];
+  }
+  next.belief.time_s += dt_s;
+  if (!next.belief.mixture.components.empty()) next.belief.roi = next.belief.mixture.MomentMatched();
+  state_ = std::move(next);
+}
+
+void Estimator::Miss(const std::string& why, State* s) const {
+  ++s->misses;
+  if (s->misses >= options_.max_consecutive_misses && !s->belief.lost) {
+    s->belief.lost = true;
+    s->belief.lost_reason = std::to_string(s->misses) + " consecutive frames without an update (last: " + why + ")";
+  }
+}
+
+void Estimator::Initialise(const Observation& o, const std::vector<double>& log_p, State* s) const {
+  GaussianMixture mixture;
+  std::vector<CalibrationCross> cross;
+  for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
+    const PoseHypothesis& h = o.hypotheses[j];
+    const Eigen::Vector3d z = h.X_VP.Vector();
+    const Eigen::Matrix<double, 3, 4> S = Sensitivity(z);
+    const Eigen::Matrix<double, 3, 4> S_sigma = S * calibration_variance_.asDiagonal();
+    // x = z - S c - v: P = R + S Sigma_c S^T, P_xc = -S Sigma_c (kWhite: the first, no cross).
+    Gaussian3 g{z, Symmetric(h.covariance + S_sigma * S.transpose())};
+    mixture.components.push_back({std::exp(log_p[j]), g, ChildLabel("", h.label, j)});
+    cross.push_back(options_.systematic == SystematicNoise::kConsider ? CalibrationCross(-S_sigma)
+                                                                       : CalibrationCross::Zero());
+  }
+  mixture.Normalize();
+  ReduceMixture(options_.reduction, &mixture, &cross);
+  s->belief.mixture = std::move(mixture);
+  s->cross = std::move(cross);
+  s->belief.lost = false;
+  s->belief.lost_reason.clear();
+  s->misses = 0;
+}
+
+UpdateSummary Estimator::Update(const Observation& o) {
+  ValidateObservation(o, state_.belief.time_s);
+  State next = state_;
+  next.belief.sequence = o.sequence;
+  next.belief.time_s = o.time_s;
+  UpdateSummary summary;
+
+  if (!o.HasPose()) {
+    summary.outcome = UpdateSummary::Outcome::kPredictOnly;
+    summary.message = std::string("no pose: ") + ToString(o.status) + (o.message.empty() ? "" : " (" + o.message + ")");
+    if (initialised()) Miss(ToString(o.status), &next);
+    state_ = std::move(next);
+    return summary;
+  }
+
+  const std::vector<double> log_p = HypothesisLogProbabilities(o, options_.use_hypothesis_likelihood);
+  if (!initialised() || (next.belief.lost && options_.reinitialise_when_lost)) {
+    Initialise(o, log_p, &next);
+    summary.outcome = UpdateSummary::Outcome::kInitialised;
+    summary.children = static_cast<int>(o.hypotheses.size());
+    summary.message = "initialised from " + std::to_string(o.hypotheses.size()) + " hypotheses";
+    next.belief.roi = next.belief.mixture.MomentMatched();
+    state_ = std::move(next);
+    return summary;
+  }
+
+  const double log_2pi = std::log(2.0 * std::numbers::pi);
+  const double log_clutter =
+      options_.clutter_probability > 0.0 ? std::log(options_.clutter_probability * options_.clutter_density) : 0.0;
+  const double log_detect = std::log1p(-options_.clutter_probability);
+  std::vector<MixtureComponent> children;
+  std::vector<CalibrationCross> child_cross;
+  std::vector<double> log_w;
+  double smallest_d2 = std::numeric_limits<double>::infinity();
+  const bool consider = options_.systematic == SystematicNoise::kConsider;
+  // The calibration sensitivity is linearised at each hypothesis's pose, which lies
+  // within the measurement error of the truth, rather than at a component's
+  // prediction, which at the first update may be off by the prior's spread; S varies
+  // with the posture enough (theta) for that to matter (docs/estimator.md).
+  std::vector<Eigen::Matrix<double, 3, 4>> sensitivity;
+  for (const PoseHypothesis& h : o.hypotheses) sensitivity.push_back(Sensitivity(h.X_VP.Vector()));
+  const auto& parents = next.belief.mixture.components;
+  for (std::size_t i = 0; i < parents.size(); ++i) {
+    const MixtureComponent& parent = parents[i];
+    const Eigen::Vector3d& m = parent.gaussian.mean;
+    const Eigen::Matrix3d& P = parent.gaussian.covariance;
+    const CalibrationCross& C = next.cross[i];
+    const double log_w_parent = std::log(parent.weight);
+    for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
+      const PoseHypothesis& h = o.hypotheses[j];
+      const Eigen::Matrix<double, 3, 4>& S = sensitivity[j];
+      const Eigen::Matrix<double, 3, 4> S_sigma = S * calibration_variance_.asDiagonal();
+      const Eigen::Matrix3d systematic = S_sigma * S.transpose();
+      // Cov(x, z) and Cov(z): z = x + S c + v.
+      Eigen::Matrix3d P_xz = P, S_inn = P + h.covariance;
+      if (consider) {
+        P_xz += C * S.transpose();
+        S_inn += C * S.transpose() + S * C.transpose() + systematic;
+      } else if (options_.systematic == SystematicNoise::kWhite) {
+        S_inn += systematic;
+      }
+      S_inn = Symmetric(S_inn);
+      // Cov(z, c)^T = C + S Sigma_c: what the update takes from the cross-covariance.
+      const CalibrationCross P_zc = C + S_sigma;
+      Eigen::Vector3d nu = h.X_VP.Vector() - m;
+      nu.z() = WrapAngle(nu.z());
+      const Eigen::LLT<Eigen::Matrix3d> llt(S_inn);
+      assert(llt.info() == Eigen::Success);  // P and R are positive definite
+      const double d2 = nu.dot(llt.solve(nu));
+      smallest_d2 = std::min(smallest_d2, d2);
+      if (!(d2 <= gate_d2_)) {
+        ++summary.gated;
+        continue;
+      }
+      const double log_det = 2.0 * llt.matrixL().toDenseMatrix().diagonal().array().log().sum();
+      const Eigen::Matrix3d K = llt.solve(P_xz.transpose()).transpose();  // P_xz S^-1
+      MixtureComponent child;
+      child.gaussian.mean = m + K * nu;
+      child.gaussian.mean.z() = WrapAngle(child.gaussian.mean.z());
+      // General form, valid for any gain: P - K P_xz^T - P_xz K^T + K S K^T.
+      child.gaussian.covariance =
+          Symmetric(P - K * P_xz.transpose() - P_xz * K.transpose() + K * S_inn * K.transpose());
+      child.label = ChildLabel(parent.label, h.label, j);
+      children.push_back(std::move(child));
+      child_cross.push_back(consider ? CalibrationCross(C - K * P_zc) : CalibrationCross::Zero());
+      log_w.push_back(log_w_parent + log_detect - 0.5 * (d2 + log_det + 3.0 * log_2pi) + log_p[j]);
+    }
+    if (options_.clutter_probability > 0.0) {
+      children.push_back({0.0, parent.gaussian, parent.label + "|-"});
+      child_cross.push_back(C);
+      log_w.push_back(log_w_parent + log_clutter);
+    }
+  }
+
+  // Every hypothesis gated out by every component (and no clutter child): a miss.
+  if (summary.gated == static_cast<int>(parents.size() * o.hypotheses.size())) {
+    summary.outcome = UpdateSummary::Outcome::kAllGated;
+    summary.message = "every hypothesis (" + std::to_string(o.hypotheses.size()) + ") gated out (smallest d2 " +
+                      Num(smallest_d2) + " > gate " + Num(gate_d2_) + ")";
+    Miss(summary.message, &next);
+    state_ = std::move(next);
+    return summary;
+  }
+
+  const double lse = LogSumExp(log_w);
+  GaussianMixture mixture;
+  for (std::size_t k = 0; k < children.size(); ++k) {
+    children[k].weight = std::exp(log_w[k] - lse);
+    mixture.components.push_back(std::move(children[k]));
+  }
+  summary.children = static_cast<int>(mixture.components.size());
+  const ReductionSummary reduced = ReduceMixture(options_.reduction, &mixture, &child_cross);
+  summary.pruned = reduced.pruned;
+  summary.merged = reduced.merged;
+  summary.outcome = UpdateSummary::Outcome::kUpdated;
+  summary.message = std::to_string(summary.children) + " children, " + std::to_string(summary.gated) + " gated, " +
+                    std::to_string(summary.pruned) + " pruned, " + std::to_string(summary.merged) + " merged";
+  next.belief.mixture = std::move(mixture);
+  next.cross = std::move(child_cross);
+  next.belief.roi = next.belief.mixture.MomentMatched();
+  next.misses = 0;
+  next.belief.lost = false;
+  next.belief.lost_reason.clear();
+  state_ = std::move(next);
+  return summary;
+}
+
+}  // namespace palletdock::estimator

@@ -1,0 +1,88 @@
+/// @file
+/// The pallet-front model fitted with Ceres (BRIEF section 5, step 7): the pose of the
+/// pallet (and, with a prior, the front blocks' actual widths) from image features
+/// assigned to the front blocks by one association hypothesis:
+///  - laser samples (u, v) on a block's flat face: residual (v - v_pred(u)) / row_sigma_px,
+///    v_pred(u) the row where column u's laser-plane ray meets the block's face line;
+///  - block edges (u) in the intensity image: residual (u - u_pred) / edge_sigma_px,
+///    u_pred the column of the edge's point on the laser plane (EdgeKind): the block's
+///    outer corner (0, c -+ w/2) in the pallet frame (the measurement model's feature),
+///    the outer end of the bevel (bevel, c -+ w/2) where the chamfer meets the side, or
+///    the end of the flat face (0, c -+ (w/2 - bevel)) when the bevel was missed.
+/// These are the features of MeasurementModel::CramerRaoBound, so with Gaussian noise
+/// the fit is the maximum-likelihood estimate and reaches that bound.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "palletdock/model/camera.h"
+#include "palletdock/model/measurement_model.h"
+#include "palletdock/model/pallet.h"
+#include "palletdock/model/se2.h"
+
+namespace palletdock::perception {
+
+/// One laser sample assigned to a front block.
+struct StripeSample {
+  double u_px{0.0};
+  double v_px{0.0};
+  int block{0};  ///< index into PalletDescription::front_blocks
+};
+
+/// Which physical point of a block's vertical edge an image edge is taken to be.
+enum class EdgeKind {
+  kOuterCorner,  ///< (0, c -+ w/2): face plane meets side plane (MeasurementModel's feature)
+  kBevelOuter,   ///< (bevel, c -+ w/2): the chamfer meets the side face
+  kFlatEnd,      ///< (0, c -+ (w/2 - bevel)): the flat face ends (a missed bevel)
+};
+
+/// One block edge seen in the intensity image.
+struct EdgeFeature {
+  double u_px{0.0};
+  int block{0};
+  int side{0};  ///< 0: right edge (c - w/2), 1: left edge (c + w/2)
+  EdgeKind kind{EdgeKind::kOuterCorner};
+};
+
+/// The laser-plane point (pallet frame) of an edge of `block` with width `width_m`.
+Eigen::Vector2d EdgePoint_P(const Block& block, double width_m, int side, EdgeKind kind);
+
+struct FrontFitOptions {
+  double huber_scale{3.0};          ///< robust loss threshold, in whitened units (sigmas)
+  double width_prior_sigma_m{0.0};  ///< > 0: fit each observed block's width with this prior std
+  int max_iterations{50};
+
+  /// @throws ValidationError naming the field.
+  void Validate(const std::string& name = "front_fit") const;
+};
+
+enum class FrontFitStatus { kOk, kTooFewFeatures, kNoConvergence, kUnobservable };
+
+struct FrontFitResult {
+  FrontFitStatus status{FrontFitStatus::kTooFewFeatures};
+  std::string message{};
+  Pose2 X_VP{};
+  Eigen::Matrix3d covariance{Eigen::Matrix3d::Zero()};  ///< of (x_m, y_m, theta_rad)
+  std::vector<double> block_widths_m{};                 ///< fitted (or given) widths
+  double cost{0.0};            ///< 0.5 sum rho(r^2), whitened, at the solution
+  double chi2_samples{0.0};    ///< sum of squared whitened stripe residuals (unrobustified)
+  double chi2_edges{0.0};
+  int samples_used{0};
+  int edges_used{0};
+  int iterations{0};
+};
+
+/// The predicted stripe row at column `u` for block `block` of `pallet` at `X_VP`, or NaN
+/// when the column's ray does not meet the face line in front of the camera.
+double PredictedStripeRow(const RangeCamera& camera, const PalletDescription& pallet, const Pose2& X_VP, int block,
+                          double u);
+
+/// Fits the pallet front to `samples` and `edges` from `initial`. Sample and edge block
+/// indices must be valid for `pallet` (@throws ValidationError otherwise).
+FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription& pallet, const SensorNoise& noise,
+                              const std::vector<StripeSample>& samples, const std::vector<EdgeFeature>& edges,
+                              const Pose2& initial, const FrontFitOptions& options = {});
+
+}  // namespace palletdock::perception

@@ -1,0 +1,137 @@
+/// @file
+/// Perception end to end (BRIEF section 5): one BGR frame (and optionally the predicted
+/// pallet pose from the belief) -> an Observation: the pose hypotheses of the pallet,
+/// one per plausible association of stripe segments to front blocks, each refined by
+/// the Ceres pallet-front fit (front_fit.h) with its covariance and log-likelihood.
+///
+/// Steps: colour filter and ROI, Radon line, per-column sub-pixel peaks (stripe.h);
+/// triangulation with covariance R_i and a weighted regression of the front line;
+/// segments at range jumps, gaps, bends and stripe brightness jumps; vertical edges
+/// of the intensity (green + blue) image where the hypothesis predicts a block's sides; association hypotheses (every order-preserving
+/// assignment of candidate segments to the blocks, hidden blocks allowed, plus missed
+/// bevels); a fit per hypothesis; the hypotheses ranked by log-likelihood.
+///
+/// Log-likelihood of a hypothesis (the same data under every hypothesis, so they compare):
+///   sum over fitted samples and edges of log N(r; 0, sigma)   (robustified: -rho(r^2)/2)
+/// + log_clutter per sample of a candidate segment left unassigned
+/// + log_hidden per block left unassigned although it would be in the image
+/// + log_missed_bevel per block side whose only edge is the flat face's end
+/// + log_missing_edge per assigned block side without an image edge
+/// + the association's geometry: -r^2/2 for each segment width (against its block's,
+///   bevels in or out), each neighbour spacing and each neighbour's coplanarity.
+#pragma once
+
+#include <Eigen/Core>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "palletdock/model/camera.h"
+#include "palletdock/model/gaussian.h"
+#include "palletdock/model/measurement_model.h"
+#include "palletdock/model/observation.h"
+#include "palletdock/model/pallet.h"
+#include "palletdock/perception/front_fit.h"
+#include "palletdock/perception/stripe.h"
+
+namespace palletdock::perception {
+
+/// The weighted regression x = a + b y of laser points (vehicle frame) with
+/// per-point covariances: the front's distance and orientation (BRIEF step 4).
+struct FrontLine {
+  bool valid{false};
+  double distance_m{0.0};  ///< a: x at y = 0
+  double slope{0.0};       ///< b = dx/dy
+  double theta_rad{0.0};   ///< the front's orientation as the pallet's theta: -atan(b)
+  Eigen::Matrix2d covariance{Eigen::Matrix2d::Zero()};  ///< of (a, b)
+};
+FrontLine FitFrontLine(const std::vector<Eigen::Vector2d>& points_V, const std::vector<Eigen::Matrix2d>& covariances);
+
+/// An intensity edge near a segment end.
+struct ImageEdge {
+  bool found{false};
+  double u_px{0.0};
+  double strength{0.0};  ///< |horizontal gradient| summed over the band of rows
+};
+
+/// A run of neighbouring stripe samples without a range jump: a candidate block face.
+struct Segment {
+  int first{0};  ///< index of its first (leftmost, smallest u) peak
+  int last{0};   ///< and its last
+  double u_left_px{0.0};
+  double u_right_px{0.0};
+  double width_m{0.0};  ///< distance between its end points
+  double depth_m{0.0};  ///< mean forward distance (vehicle x)
+  bool candidate{false};  ///< of a block's size
+  int Samples() const { return last - first + 1; }
+};
+
+struct PerceptionOptions {
+  double red_gain{2.0};  ///< k of k R - G - B
+  RadonOptions radon{};
+  PeakOptions peaks{};
+  double roi_n_sigma{3.0};
+  int min_points{10};                ///< fewer stripe samples: too_few_points
+  int max_lines{3};                  ///< Radon lines searched for the stripe (surfaces at several ranges)
+  double range_jump_m{0.03};         ///< a jump of forward distance between neighbours splits a segment
+  double amplitude_jump{3.0};        ///< a stripe brightness ratio between neighbours splitting a segment (side faces)
+  double bend_chi2{50.0};            ///< a run is split where two lines fit better by this (in range variances)
+  double bend_min_rad{0.35};         ///< and differ in direction by more than this (bevels 45 deg, sides 90 deg)
+  int max_column_gap{2};             ///< missing columns tolerated inside a segment
+  double min_segment_m{0.03};        ///< shorter segments cannot be a block's face
+  double max_segment_m{0.25};
+  double edge_min_strength{60.0};    ///< of the summed gradient (DN x rows)
+  double width_sigma_m{0.012};       ///< a segment's width about its block's width
+  double spacing_sigma_m{0.015};     ///< a segment midpoint's distance to another about theirs
+  double coplanar_sigma_m{0.04};     ///< a segment midpoint's offset from its neighbour's front line
+  double gate_sigmas{4.0};
+  double log_hidden{-4.6};           ///< log P(a block in view is hidden)
+  double log_missed_bevel{-0.7};     ///< log P(a bevel's outer edge is not found) (a dark bevel often is not)
+  double log_missing_edge{-2.0};     ///< log P(no image edge at an assigned block's side)
+  double edge_gate_px{1.5};          ///< an image edge is associated within this of its prediction
+  int max_hypotheses{6};             ///< fitted association hypotheses (before bevel variants)
+  double plausible_nats{30.0};       ///< hypotheses further below the best are not fitted
+  double ambiguity_nats{2.3};        ///< best less than this above the second: ambiguous
+  FrontFitOptions fit{};
+
+  /// @throws ValidationError naming the field.
+  void Validate(const std::string& name = "perception") const;
+};
+
+/// What the pipeline saw on the way, for tests and studies.
+struct PerceptionDetails {
+  Roi roi{};
+  std::vector<StripeLine> lines{};  ///< the Radon lines searched, strongest first, frame coordinates
+  std::vector<StripePeak> peaks{};
+  std::vector<Eigen::Vector2d> points_V{};  ///< triangulated peaks (NaN where above the horizon)
+  FrontLine front{};
+  std::vector<Segment> segments{};
+  std::vector<FrontFitResult> fits{};  ///< parallel to the observation's hypotheses
+};
+
+class Perception {
+ public:
+  /// @throws ValidationError if a description or the options are invalid.
+  Perception(const CameraParams& camera, const PalletDescription& pallet, const SensorNoise& noise,
+             const PerceptionOptions& options = {});
+
+  /// One frame -> one observation; never throws on image content (a bad image is a
+  /// status). `prior` (vehicle frame) sets the ROI.
+  /// @throws ValidationError if `prior` is given and invalid.
+  Observation Process(const cv::Mat& bgr, const std::optional<Gaussian3>& prior = std::nullopt,
+                      PerceptionDetails* details = nullptr) const;
+
+  const RangeCamera& camera() const { return camera_; }
+  const PalletDescription& pallet() const { return pallet_; }
+  const PerceptionOptions& options() const { return options_; }
+
+ private:
+  RangeCamera camera_;
+  PalletDescription pallet_;
+  SensorNoise noise_;
+  PerceptionOptions options_;
+};
+
+}  // namespace palletdock::perception

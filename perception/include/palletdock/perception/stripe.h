@@ -1,0 +1,124 @@
+/// @file
+/// The image stage of perception (BRIEF section 5, steps 1-3): the colour filter that
+/// makes the red laser stripe stand out, the region of interest where the stripe can
+/// be, the stripe's line by a Radon transform restricted to that region and to the
+/// plausible angle band, and the stripe's sub-pixel row in every column near that line.
+///
+/// Image coordinates as camera.h: u = column (right), v = row (down), pixel centres at
+/// integers. Frames are CV_8UC3, BGR.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "palletdock/model/camera.h"
+#include "palletdock/model/gaussian.h"
+#include "palletdock/model/pallet.h"
+
+namespace palletdock::perception {
+
+/// k R - G - B over `roi` of a CV_8UC3 BGR frame, saturated to 0..255 (CV_8U, roi-sized).
+/// @throws ValidationError if the frame is not CV_8UC3, `roi` leaves it, or k is not finite and > 0.
+cv::Mat RedFilter(const cv::Mat& bgr, double k, const cv::Rect& roi);
+
+/// The region of interest: rows and columns (inclusive) of the frame.
+struct Roi {
+  int col_min{0};
+  int col_max{-1};
+  int row_min{0};
+  int row_max{-1};
+  bool Empty() const { return col_max < col_min || row_max < row_min; }
+  cv::Rect Rect() const { return {col_min, row_min, col_max - col_min + 1, row_max - row_min + 1}; }
+};
+
+/// Without a prior: every column, and the rows the stripe reaches on surfaces between
+/// the camera's min and max range (RowAtForwardDistance), padded by `pad_rows` px.
+Roi RoiWithoutPrior(const RangeCamera& camera, int pad_rows = 12);
+
+/// From a predicted pallet pose (vehicle frame): the image box of the pallet front
+/// (outer block corners) over the `n_sigma` ellipsoid of `prior`, padded by `pad_rows`
+/// and `pad_cols` px, clipped to the image. Empty when the front cannot be in view.
+/// @throws ValidationError if `prior` is invalid.
+Roi RoiFromPrior(const RangeCamera& camera, const PalletDescription& pallet, const Gaussian3& prior,
+                 double n_sigma = 3.0, int pad_rows = 12, int pad_cols = 16);
+
+/// A line of the image in normal form about a reference point (u0, v0):
+///   rho = -(u - u0) sin(angle) + (v - v0) cos(angle),
+/// angle = the line's angle to the u axis (positive: the row grows to the right).
+struct StripeLine {
+  bool found{false};
+  double angle_rad{0.0};
+  double rho_px{0.0};
+  double u0_px{0.0};
+  double v0_px{0.0};
+  double score{0.0};  ///< the Radon sum at the peak
+  /// The line's row at column u.
+  double RowAt(double u) const;
+};
+
+struct RadonOptions {
+  double angle_min_rad{-6.0 * 3.14159265358979323846 / 180.0};
+  double angle_max_rad{6.0 * 3.14159265358979323846 / 180.0};
+  double angle_step_rad{0.2 * 3.14159265358979323846 / 180.0};
+  /// Pixels below max(min_value, threshold_fraction * roi maximum) do not vote; those
+  /// above vote with their excess over that threshold.
+  double threshold_fraction{0.3};
+  int min_value{12};
+  /// @throws ValidationError naming the field.
+  void Validate(const std::string& name = "radon") const;
+};
+
+/// The strongest line of the CV_8U image `filtered` (the RedFilter of a roi), by a
+/// Radon transform over the angle band only, summing the voting pixels along lines
+/// (bins of 1 px in rho, refined by a parabola over the neighbouring bins). Reference
+/// point: the image centre ((cols-1)/2, (rows-1)/2). found = false when nothing votes.
+StripeLine RadonLine(const cv::Mat& filtered, const RadonOptions& options = {});
+
+/// Up to `max_lines` lines from the same transform, strongest first: each further
+/// peak at least `min_separation_px` in rho from the ones taken (at any angle) and
+/// with at least `min_relative_score` of the strongest's sum. Several surfaces at
+/// different ranges (front blocks, deeper blocks, objects behind) make several lines.
+std::vector<StripeLine> RadonLines(const cv::Mat& filtered, const RadonOptions& options, int max_lines,
+                                   double min_relative_score = 0.15, double min_separation_px = 8.0);
+
+/// The same line from OpenCV's cv::ximgproc::RadonTransform over the same angle band
+/// (the reference: it rotates the padded image once per angle). Works on a copy.
+StripeLine RadonLineOpenCV(const cv::Mat& filtered, const RadonOptions& options = {});
+
+/// Sub-pixel estimators of a stripe's centre across its profile.
+enum class PeakEstimator { kCentreOfGravity, kGaussian3, kBlaisRioux };
+const char* ToString(PeakEstimator estimator);
+
+/// The sub-pixel offset of the peak from index `i0` of `profile` (a local maximum,
+/// 2 <= i0 < size - 2), by `estimator`; values below zero count as zero.
+/// Returns NaN if the estimator is undefined there (e.g. a flat or degenerate profile).
+double PeakOffset(const float* profile, int size, int i0, PeakEstimator estimator);
+
+/// One column's stripe centre.
+struct StripePeak {
+  double u_px{0.0};
+  double v_px{0.0};
+  float amplitude{0.0f};  ///< filtered value at the peak pixel
+  bool saturated{false};  ///< the red channel is clipped at the peak
+};
+
+struct PeakOptions {
+  double red_gain{2.0};         ///< k of the colour filter
+  int half_window_px{6};        ///< search +- this many rows about the Radon line
+  double min_amplitude{12.0};   ///< of the filtered value at the peak
+  /// Peaks below this fraction of the 90th percentile of the columns' peaks are dropped.
+  double relative_amplitude{0.3};
+  PeakEstimator estimator{PeakEstimator::kBlaisRioux};  /// chosen by measured error (docs/perception.md)
+  void Validate(const std::string& name = "peaks") const;
+};
+
+/// In every column of `roi`, the brightest filtered pixel within +-half_window of
+/// any of `lines` (given in frame coordinates), refined to sub-pixel (a column has at
+/// most one laser hit, so one peak). Saturated peaks (two or
+/// more clipped red pixels) use Blais-Rioux (the flanks stay symmetric), or the
+/// clipped plateau's centre where that is undefined.
+std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, const std::vector<StripeLine>& lines,
+                                        const PeakOptions& options = {});
+
+}  // namespace palletdock::perception

@@ -1,0 +1,244 @@
+#include "palletdock/perception/front_fit.h"
+
+#include <ceres/ceres.h>
+
+#include <cmath>
+#include <limits>
+#include <memory>
+
+#include "palletdock/model/gaussian.h"
+
+namespace palletdock::perception {
+
+void FrontFitOptions::Validate(const std::string& name) const {
+  if (!std::isfinite(huber_scale) || huber_scale <= 0.0)
+    throw ValidationError(name + ".huber_scale", "must be > 0 (" + std::to_string(huber_scale) + ")");
+  if (!std::isfinite(width_prior_sigma_m) || width_prior_sigma_m < 0.0)
+    throw ValidationError(name + ".width_prior_sigma_m", "must be >= 0 (" + std::to_string(width_prior_sigma_m) + ")");
+  if (max_iterations < 1)
+    throw ValidationError(name + ".max_iterations", "must be >= 1 (" + std::to_string(max_iterations) + ")");
+}
+
+namespace {
+
+/// The nominal camera's constants, for templated projection.
+struct CameraConst {
+  double f, cx, cy, h, cos_phi, sin_phi, mx, my, cos_yaw, sin_yaw;
+  explicit CameraConst(const RangeCamera& c)
+      : f(c.params().focal_px),
+        cx(c.params().cx_px),
+        cy(c.params().cy_px),
+        h(c.params().baseline_m),
+        cos_phi(std::cos(c.params().tilt_rad)),
+        sin_phi(std::sin(c.params().tilt_rad)),
+        mx(c.params().mount_x_m),
+        my(c.params().mount_y_m),
+        cos_yaw(std::cos(c.params().mount_yaw_rad)),
+        sin_yaw(std::sin(c.params().mount_yaw_rad)) {}
+
+  // (u, v) of a laser-plane point in the vehicle frame (Project of camera.h).
+  template <typename T>
+  void Project(const T& px, const T& py, T* u, T* v) const {
+    const T dx = px - mx, dy = py - my;
+    const T xu = cos_yaw * dx + sin_yaw * dy;
+    const T yu = -sin_yaw * dx + cos_yaw * dy;
+    const T xc = xu * cos_phi + h * sin_phi;
+    if (u) *u = cx - f * yu / xc;
+    if (v) *v = cy + f * (h * cos_phi - xu * sin_phi) / xc;
+  }
+};
+
+/// Stripe row residual of one sample on a block's flat face.
+struct StripeCost {
+  CameraConst cam;
+  double v_obs, ox, oy, dx, dy, center_y, inv_sigma;
+
+  template <typename T>
+  bool operator()(const T* pose, T* r) const {
+    using std::cos;
+    using std::sin;
+    const T c = cos(pose[2]), s = sin(pose[2]);
+    // A point of the face line (the block's centre on the front face) and its direction.
+    const T ax = pose[0] - s * center_y, ay = pose[1] + c * center_y;
+    const T ex = -s, ey = c;
+    // o + t d = a + q e  ->  t = cross(a - o, e) / cross(d, e)
+    const T den = dx * ey - dy * ex;
+    const T t = ((ax - ox) * ey - (ay - oy) * ex) / den;
+    T v_pred;
+    cam.Project(T(ox) + t * dx, T(oy) + t * dy, static_cast<T*>(nullptr), &v_pred);
+    r[0] = (v_obs - v_pred) * inv_sigma;
+    return true;
+  }
+};
+
+/// Edge column residual of one block corner; the block's width is a parameter.
+struct EdgeCost {
+  CameraConst cam;
+  double u_obs, center_y, sign, depth, inset, inv_sigma;
+
+  template <typename T>
+  bool operator()(const T* pose, const T* width, T* r) const {
+    using std::cos;
+    using std::sin;
+    const T c = cos(pose[2]), s = sin(pose[2]);
+    const T yp = center_y + sign * (0.5 * width[0] - inset);
+    T u_pred;
+    cam.Project(pose[0] + c * depth - s * yp, pose[1] + s * depth + c * yp, &u_pred, static_cast<T*>(nullptr));
+    r[0] = (u_obs - u_pred) * inv_sigma;
+    return true;
+  }
+};
+
+struct WidthPrior {
+  double w0, inv_sigma;
+  template <typename T>
+  bool operator()(const T* w, T* r) const {
+    r[0] = (w[0] - w0) * inv_sigma;
+    return true;
+  }
+};
+
+// (depth along x, inset from the outer side) of an edge kind.
+std::pair<double, double> EdgeOffsets(const Block& b, EdgeKind kind) {
+  switch (kind) {
+    case EdgeKind::kOuterCorner: return {0.0, 0.0};
+    case EdgeKind::kBevelOuter: return {b.bevel_m, 0.0};
+    case EdgeKind::kFlatEnd: return {0.0, b.bevel_m};
+  }
+  return {0.0, 0.0};
+}
+
+}  // namespace
+
+Eigen::Vector2d EdgePoint_P(const Block& block, double width_m, int side, EdgeKind kind) {
+  const auto [depth, inset] = EdgeOffsets(block, kind);
+  return {depth, block.center_y_m + (side == 0 ? -1.0 : 1.0) * (0.5 * width_m - inset)};
+}
+
+double PredictedStripeRow(const RangeCamera& camera, const PalletDescription& pallet, const Pose2& X_VP, int block,
+                          double u) {
+  const auto [o, d] = camera.ColumnRay(u);
+  const Eigen::Vector2d a = X_VP.TransformPoint({0.0, pallet.front_blocks.at(block).center_y_m});
+  const Eigen::Vector2d e = X_VP.RotateVector({0.0, 1.0});
+  const double den = d.x() * e.y() - d.y() * e.x();
+  if (std::abs(den) < 1e-12) return std::numeric_limits<double>::quiet_NaN();
+  const double t = ((a - o).x() * e.y() - (a - o).y() * e.x()) / den;
+  if (t <= 0.0) return std::numeric_limits<double>::quiet_NaN();
+  const auto uv = camera.Project(o + t * d);
+  return uv ? uv->y() : std::numeric_limits<double>::quiet_NaN();
+}
+
+FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription& pallet, const SensorNoise& noise,
+                              const std::vector<StripeSample>& samples, const std::vector<EdgeFeature>& edges,
+                              const Pose2& initial, const FrontFitOptions& options) {
+  options.Validate();
+  const int n_blocks = static_cast<int>(pallet.front_blocks.size());
+  for (std::size_t i = 0; i < samples.size(); ++i)
+    if (samples[i].block < 0 || samples[i].block >= n_blocks)
+      throw ValidationError("samples[" + std::to_string(i) + "].block", "no such block (" +
+                                                                          std::to_string(samples[i].block) + ")");
+  for (std::size_t i = 0; i < edges.size(); ++i)
+    if (edges[i].block < 0 || edges[i].block >= n_blocks || edges[i].side < 0 || edges[i].side > 1)
+      throw ValidationError("edges[" + std::to_string(i) + "]", "no such block edge (block " +
+                                                                    std::to_string(edges[i].block) + ", side " +
+                                                                    std::to_string(edges[i].side) + ")");
+  FrontFitResult out;
+  out.X_VP = initial;
+  out.block_widths_m.resize(n_blocks);
+  for (int j = 0; j < n_blocks; ++j) out.block_widths_m[j] = pallet.front_blocks[j].width_m;
+  if (samples.size() < 3) {
+    out.message = "only " + std::to_string(samples.size()) + " laser samples assigned to blocks";
+    return out;
+  }
+
+  const CameraConst cam(camera);
+  double pose[3] = {initial.x, initial.y, initial.theta};
+  std::vector<double> widths = out.block_widths_m;
+  ceres::Problem::Options problem_options;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  ceres::HuberLoss loss(options.huber_scale);
+  problem.AddParameterBlock(pose, 3);
+  const double inv_row = 1.0 / noise.row_sigma_px, inv_edge = 1.0 / noise.edge_sigma_px;
+  for (const StripeSample& s : samples) {
+    const auto [o, d] = camera.ColumnRay(s.u_px);
+    auto* cost = new ceres::AutoDiffCostFunction<StripeCost, 1, 3>(new StripeCost{
+        cam, s.v_px, o.x(), o.y(), d.x(), d.y(), pallet.front_blocks[s.block].center_y_m, inv_row});
+    problem.AddResidualBlock(cost, &loss, pose);
+  }
+  std::vector<bool> has_edge(n_blocks, false);
+  for (const EdgeFeature& e : edges) has_edge[e.block] = true;
+  const bool fit_widths = options.width_prior_sigma_m > 0.0;
+  for (int j = 0; j < n_blocks; ++j) {
+    if (!has_edge[j]) continue;
+    problem.AddParameterBlock(&widths[j], 1);
+    if (fit_widths) {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<WidthPrior, 1, 1>(
+                                   new WidthPrior{pallet.front_blocks[j].width_m, 1.0 / options.width_prior_sigma_m}),
+                               nullptr, &widths[j]);
+    } else {
+      problem.SetParameterBlockConstant(&widths[j]);
+    }
+  }
+  for (const EdgeFeature& e : edges) {
+    const Block& b = pallet.front_blocks[e.block];
+    const auto [depth, inset] = EdgeOffsets(b, e.kind);
+    auto* cost = new ceres::AutoDiffCostFunction<EdgeCost, 1, 3, 1>(
+        new EdgeCost{cam, e.u_px, b.center_y_m, e.side == 0 ? -1.0 : 1.0, depth, inset, inv_edge});
+    problem.AddResidualBlock(cost, &loss, pose, &widths[e.block]);
+  }
+
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_QR;
+  so.max_num_iterations = options.max_iterations;
+  so.logging_type = ceres::SILENT;
+  so.minimizer_progress_to_stdout = false;
+  so.num_threads = 1;
+  so.function_tolerance = 1e-10;
+  so.parameter_tolerance = 1e-12;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+  out.iterations = static_cast<int>(summary.iterations.size());
+  out.X_VP = {pose[0], pose[1], WrapAngle(pose[2])};
+  out.block_widths_m = widths;
+  out.cost = summary.final_cost;
+  out.samples_used = static_cast<int>(samples.size());
+  out.edges_used = static_cast<int>(edges.size());
+  for (const StripeSample& s : samples) {
+    const double r = (s.v_px - PredictedStripeRow(camera, pallet, out.X_VP, s.block, s.u_px)) * inv_row;
+    out.chi2_samples += std::isfinite(r) ? r * r : 1e6;
+  }
+  for (const EdgeFeature& e : edges) {
+    const Eigen::Vector2d p = out.X_VP.TransformPoint(EdgePoint_P(pallet.front_blocks[e.block], widths[e.block], e.side, e.kind));
+    double u_pred = 0.0;
+    cam.Project(p.x(), p.y(), &u_pred, static_cast<double*>(nullptr));
+    const double r = (e.u_px - u_pred) * inv_edge;
+    out.chi2_edges += r * r;
+  }
+  if (!summary.IsSolutionUsable() || !std::isfinite(summary.final_cost)) {
+    out.status = FrontFitStatus::kNoConvergence;
+    out.message = "the fit did not converge: " + summary.message;
+    return out;
+  }
+
+  ceres::Covariance::Options co;
+  co.algorithm_type = ceres::DENSE_SVD;
+  co.num_threads = 1;
+  ceres::Covariance covariance(co);
+  const std::vector<std::pair<const double*, const double*>> blocks{{pose, pose}};
+  if (!covariance.Compute(blocks, &problem)) {
+    out.status = FrontFitStatus::kUnobservable;
+    out.message = "ceres::Covariance failed: the features do not determine the pose (" +
+                  std::to_string(samples.size()) + " samples, " + std::to_string(edges.size()) + " edges)";
+    return out;
+  }
+  double c[9];
+  covariance.GetCovarianceBlock(pose, pose, c);
+  out.covariance = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(c);
+  out.covariance = 0.5 * (out.covariance + out.covariance.transpose()).eval();
+  out.status = FrontFitStatus::kOk;
+  out.message = "ok";
+  return out;
+}
+
+}  // namespace palletdock::perception

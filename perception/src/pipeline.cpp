@@ -1,0 +1,719 @@
+#include "palletdock/perception/pipeline.h"
+
+#include <Eigen/LU>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <numeric>
+
+namespace palletdock::perception {
+namespace {
+
+constexpr double kLog2Pi = 1.8378770664093453;
+
+std::string Fmt(double v, int digits = 3) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
+  return buf;
+}
+
+std::string BlockName(int j, int n) {
+  if (n == 3) return j == 0 ? "R" : (j == 1 ? "M" : "L");
+  return "B" + std::to_string(j);
+}
+
+}  // namespace
+
+FrontLine FitFrontLine(const std::vector<Eigen::Vector2d>& p, const std::vector<Eigen::Matrix2d>& cov) {
+  FrontLine out;
+  if (p.size() < 2 || cov.size() != p.size()) return out;
+  // x_i = a + b y_i, weights 1 / var(x_i): the points' errors lie almost along x.
+  Eigen::Matrix2d info = Eigen::Matrix2d::Zero();
+  Eigen::Vector2d rhs = Eigen::Vector2d::Zero();
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const double w = 1.0 / std::max(cov[i](0, 0), 1e-12);
+    const Eigen::Vector2d g(1.0, p[i].y());
+    info += w * g * g.transpose();
+    rhs += w * p[i].x() * g;
+  }
+  if (std::abs(info.determinant()) < 1e-12 * info.trace() * info.trace()) return out;
+  const Eigen::Vector2d ab = info.inverse() * rhs;
+  out.valid = true;
+  out.distance_m = ab(0);
+  out.slope = ab(1);
+  out.theta_rad = -std::atan(ab(1));
+  out.covariance = info.inverse();
+  return out;
+}
+
+void PerceptionOptions::Validate(const std::string& name) const {
+  auto positive = [&](const char* field, double v) {
+    if (!std::isfinite(v) || v <= 0.0) throw ValidationError(name + "." + field, "must be > 0 (" + std::to_string(v) + ")");
+  };
+  positive("red_gain", red_gain);
+  positive("roi_n_sigma", roi_n_sigma);
+  positive("range_jump_m", range_jump_m);
+  positive("min_segment_m", min_segment_m);
+  positive("max_segment_m", max_segment_m);
+  positive("width_sigma_m", width_sigma_m);
+  positive("spacing_sigma_m", spacing_sigma_m);
+  positive("gate_sigmas", gate_sigmas);
+  positive("ambiguity_nats", ambiguity_nats);
+  positive("plausible_nats", plausible_nats);
+  if (!std::isfinite(log_missing_edge) || log_missing_edge > 0.0)
+    throw ValidationError(name + ".log_missing_edge", "must be a log-probability <= 0 (" + std::to_string(log_missing_edge) + ")");
+  positive("coplanar_sigma_m", coplanar_sigma_m);
+  if (!(amplitude_jump > 1.0))
+    throw ValidationError(name + ".amplitude_jump", "must be > 1 (" + std::to_string(amplitude_jump) + ")");
+  if (!(max_segment_m > min_segment_m))
+    throw ValidationError(name + ".max_segment_m", "must exceed min_segment_m (" + std::to_string(max_segment_m) + ")");
+  if (min_points < 3) throw ValidationError(name + ".min_points", "must be >= 3 (" + std::to_string(min_points) + ")");
+  positive("bend_chi2", bend_chi2);
+  positive("bend_min_rad", bend_min_rad);
+  if (max_lines < 1 || max_lines > 16) throw ValidationError(name + ".max_lines", "must be in 1..16 (" + std::to_string(max_lines) + ")");
+  if (max_column_gap < 0 || max_column_gap > 50)
+    throw ValidationError(name + ".max_column_gap", "must be in 0..50 (" + std::to_string(max_column_gap) + ")");
+  if (!std::isfinite(edge_min_strength) || edge_min_strength < 0.0)
+    throw ValidationError(name + ".edge_min_strength", "must be >= 0 (" + std::to_string(edge_min_strength) + ")");
+  if (!std::isfinite(log_hidden) || log_hidden > 0.0)
+    throw ValidationError(name + ".log_hidden", "must be a log-probability <= 0 (" + std::to_string(log_hidden) + ")");
+  if (!std::isfinite(log_missed_bevel) || log_missed_bevel > 0.0)
+    throw ValidationError(name + ".log_missed_bevel",
+                          "must be a log-probability <= 0 (" + std::to_string(log_missed_bevel) + ")");
+  if (max_hypotheses < 1 || max_hypotheses > 100)
+    throw ValidationError(name + ".max_hypotheses", "must be in 1..100 (" + std::to_string(max_hypotheses) + ")");
+  if (red_gain != peaks.red_gain)
+    throw ValidationError(name + ".peaks.red_gain", "must equal red_gain (" + std::to_string(peaks.red_gain) + ")");
+  radon.Validate(name + ".radon");
+  peaks.Validate(name + ".peaks");
+  fit.Validate(name + ".fit");
+}
+
+Perception::Perception(const CameraParams& camera, const PalletDescription& pallet, const SensorNoise& noise,
+                       const PerceptionOptions& options)
+    : camera_(camera), pallet_(pallet), noise_(noise), options_(options) {
+  pallet_.Validate();
+  noise_.Validate();
+  options_.Validate();
+}
+
+namespace {
+
+// The peaks of |d/du (G + B)| (Sobel, summed over the face's rows below the stripe)
+// in columns [u_lo, u_hi] at the block whose stripe is at row v_stripe, optical depth xc.
+std::vector<ImageEdge> FindEdges(const cv::Mat& bgr, int u_lo, int u_hi, double v_stripe, double xc,
+                                 const PerceptionOptions& o, double focal) {
+  std::vector<ImageEdge> out;
+  const double px_per_m = focal / std::max(xc, 0.1);
+  u_lo = std::max(u_lo, 2);
+  u_hi = std::min(u_hi, bgr.cols - 3);
+  // Rows of the block's face below the stripe (the laser plane is 0.06 m above the floor).
+  const int r_lo = static_cast<int>(std::lround(v_stripe)) + 3;
+  const int r_hi = std::min(bgr.rows - 2, r_lo + std::max(3, static_cast<int>(0.7 * 0.06 * px_per_m)));
+  if (u_hi - u_lo < 3 || r_hi <= r_lo || r_lo < 1) return out;
+  const cv::Rect box(u_lo - 1, r_lo - 1, u_hi - u_lo + 3, r_hi - r_lo + 3);
+  cv::Mat gb(box.height, box.width, CV_16S);
+  for (int r = 0; r < box.height; ++r) {
+    const std::uint8_t* p = bgr.ptr<std::uint8_t>(box.y + r) + 3 * box.x;
+    std::int16_t* q = gb.ptr<std::int16_t>(r);
+    for (int c = 0; c < box.width; ++c) q[c] = static_cast<std::int16_t>(p[3 * c] + p[3 * c + 1]);
+  }
+  cv::Mat dx;
+  cv::Sobel(gb, dx, CV_32F, 1, 0, 3);
+  const int n = u_hi - u_lo + 1;
+  std::vector<double> d(static_cast<std::size_t>(n), 0.0);
+  for (int r = 1; r < box.height - 1; ++r) {
+    const float* q = dx.ptr<float>(r);
+    for (int i = 0; i < n; ++i) d[static_cast<std::size_t>(i)] += q[i + 1];
+  }
+  for (double& v : d) v = std::abs(v) / 8.0;  // Sobel's weights sum to 8 for a unit step per pixel
+  const double dmax = *std::max_element(d.begin(), d.end());
+  const double threshold = std::max(o.edge_min_strength, 0.3 * dmax);
+  for (int i = 1; i + 1 < n; ++i) {
+    if (d[i] < threshold || d[i] < d[i - 1] || d[i] < d[i + 1]) continue;
+    const double a = d[i - 1], b = d[i], c = d[i + 1];
+    const double den = a - 2.0 * b + c;
+    const double frac = den < 0.0 ? std::clamp(0.5 * (a - c) / den, -0.5, 0.5) : 0.0;
+    out.push_back({true, u_lo + i + frac, b});
+  }
+  return out;
+}
+
+}  // namespace
+
+namespace {
+
+struct Assignment {
+  std::vector<int> segment_of_block;  // index into segments or -1
+  double prescore{0.0};
+  double geometry{0.0};  // the width, spacing and coplanarity terms (log-likelihood)
+};
+
+struct Candidate {
+  double geometry{0.0};
+  PoseHypothesis hypothesis;
+  FrontFitResult fit;
+  std::vector<StripeSample> samples;
+  std::vector<EdgeFeature> edges;
+};
+
+}  // namespace
+
+Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian3>& prior,
+                                PerceptionDetails* details) const {
+  const auto t0 = std::chrono::steady_clock::now();
+  Observation obs;
+  PerceptionDetails local;
+  PerceptionDetails& det = details ? *details : local;
+  det = PerceptionDetails{};
+  auto finish = [&](ObservationStatus status, std::string message) {
+    obs.status = status;
+    obs.message = std::move(message);
+    obs.processing_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return obs;
+  };
+  const auto& cp = camera_.params();
+  if (bgr.empty()) return finish(ObservationStatus::kBadImage, "empty image");
+  if (bgr.depth() != CV_8U || bgr.channels() != 3)
+    return finish(ObservationStatus::kBadImage, "expected an 8-bit 3-channel BGR image, got " +
+                                                    std::to_string(bgr.channels()) + " channel(s) of depth " +
+                                                    std::to_string(bgr.depth()));
+  if (bgr.cols != cp.width_px || bgr.rows != cp.height_px)
+    return finish(ObservationStatus::kBadImage, "image is " + std::to_string(bgr.cols) + "x" + std::to_string(bgr.rows) +
+                                                    ", the camera's is " + std::to_string(cp.width_px) + "x" +
+                                                    std::to_string(cp.height_px));
+
+  // 1-2. ROI and colour filter.
+  det.roi = prior ? RoiFromPrior(camera_, pallet_, *prior, options_.roi_n_sigma) : RoiWithoutPrior(camera_);
+  if (det.roi.Empty())
+    return finish(ObservationStatus::kNoPalletInView, "the predicted pallet front is outside the image");
+  const cv::Mat filtered = RedFilter(bgr, options_.red_gain, det.roi.Rect());
+
+  // 3. The stripe's line and the per-column peaks.
+  std::vector<StripeLine> lines = RadonLines(filtered, options_.radon, options_.max_lines);
+  if (lines.empty()) {
+    double max_all = 0.0;
+    cv::minMaxLoc(bgr(det.roi.Rect()).reshape(1), nullptr, &max_all);
+    if (max_all == 0.0) return finish(ObservationStatus::kBadImage, "the image is black in the region of interest");
+    return finish(ObservationStatus::kNoPalletInView, "no laser stripe in the region of interest");
+  }
+  for (StripeLine& l : lines) {
+    l.u0_px += det.roi.col_min;
+    l.v0_px += det.roi.row_min;
+  }
+  det.lines = lines;
+  det.peaks = FindStripePeaks(bgr, det.roi, lines, options_.peaks);
+  if (static_cast<int>(det.peaks.size()) < options_.min_points)
+    return finish(ObservationStatus::kTooFewPoints,
+                  "only " + std::to_string(det.peaks.size()) + " stripe samples (at least " +
+                      std::to_string(options_.min_points) + " needed)");
+
+  // 4. Triangulation.
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  det.points_V.reserve(det.peaks.size());
+  for (const StripePeak& p : det.peaks) {
+    const auto q = camera_.Triangulate({p.u_px, p.v_px});
+    det.points_V.push_back(q ? *q : Eigen::Vector2d(nan, nan));
+  }
+
+  // 5. Segments: split at column gaps and range jumps.
+  for (int i = 0; i < static_cast<int>(det.peaks.size());) {
+    if (!std::isfinite(det.points_V[i].x())) {
+      ++i;
+      continue;
+    }
+    int j = i;
+    while (j + 1 < static_cast<int>(det.peaks.size()) && std::isfinite(det.points_V[j + 1].x()) &&
+           det.peaks[j + 1].u_px - det.peaks[j].u_px <= options_.max_column_gap + 1 &&
+           std::abs(det.points_V[j + 1].x() - det.points_V[j].x()) <= options_.range_jump_m &&
+           std::max(det.peaks[j + 1].amplitude, det.peaks[j].amplitude) <=
+               options_.amplitude_jump * std::max(1.0f, std::min(det.peaks[j + 1].amplitude, det.peaks[j].amplitude)))
+      ++j;
+    // Split the run where it bends (a side face turned towards the camera, a bevel seen
+    // close up): the split into two straight lines that most reduces the sum of squared
+    // perpendicular distances, kept when that reduction exceeds bend_chi2 in units of the
+    // points' range variance and the lines differ by more than bend_min_rad; recursively.
+    std::vector<std::pair<int, int>> pieces;
+    auto sse = [&](int a, int b) {  // total least squares line through points a..b
+      Eigen::Vector2d m = Eigen::Vector2d::Zero();
+      for (int k = a; k <= b; ++k) m += det.points_V[k];
+      m /= (b - a + 1);
+      Eigen::Matrix2d c = Eigen::Matrix2d::Zero();
+      for (int k = a; k <= b; ++k) c += (det.points_V[k] - m) * (det.points_V[k] - m).transpose();
+      const double h = 0.5 * (c(0, 0) + c(1, 1)), d = std::sqrt(0.25 * (c(0, 0) - c(1, 1)) * (c(0, 0) - c(1, 1)) + c(0, 1) * c(0, 1));
+      const double ang = 0.5 * std::atan2(2.0 * c(0, 1), c(0, 0) - c(1, 1));  // major axis angle
+      return std::make_pair(h - d, ang);
+    };
+    std::function<void(int, int, int)> split = [&](int a, int b, int depth) {
+      const int min_piece = 3;
+      if (depth < 4 && b - a + 1 >= 2 * min_piece) {
+        const double all = sse(a, b).first;
+        double var = 0.0;
+        for (int k = a; k <= b; k += std::max(1, (b - a) / 8))
+          var = std::max(var, camera_.PointCovariance({det.peaks[k].u_px, det.peaks[k].v_px}, 0.0, noise_.row_sigma_px)(0, 0));
+        int best = -1;
+        double best_gain = 0.0;
+        for (int m = a + min_piece - 1; m <= b - min_piece; ++m) {
+          const auto l = sse(a, m), r = sse(m + 1, b);
+          double dang = std::abs(l.second - r.second);
+          dang = std::min(dang, 3.14159265358979323846 - dang);
+          const double gain = (all - l.first - r.first) / std::max(var, 1e-12);
+          if (dang > options_.bend_min_rad && gain > best_gain) best_gain = gain, best = m;
+        }
+        if (best >= 0 && best_gain > options_.bend_chi2) {
+          split(a, best, depth + 1);
+          split(best + 1, b, depth + 1);
+          return;
+        }
+      }
+      pieces.push_back({a, b});
+    };
+    split(i, j, 0);
+    for (const auto& [a, b] : pieces) {
+    Segment s;
+    s.first = a;
+    s.last = b;
+    s.u_left_px = det.peaks[a].u_px;
+    s.u_right_px = det.peaks[b].u_px;
+    s.width_m = (det.points_V[b] - det.points_V[a]).norm();
+    double depth = 0.0;
+    for (int k = a; k <= b; ++k) depth += det.points_V[k].x();
+    s.depth_m = depth / (b - a + 1);
+    s.candidate = s.Samples() >= 3 && s.width_m >= options_.min_segment_m && s.width_m <= options_.max_segment_m;
+    det.segments.push_back(s);
+    }
+    i = j + 1;
+  }
+  std::vector<int> cand;  // candidate segments, right (large u) to left
+  for (int k = static_cast<int>(det.segments.size()) - 1; k >= 0; --k)
+    if (det.segments[k].candidate) cand.push_back(k);
+  if (cand.empty())
+    return finish(ObservationStatus::kNoPalletInView,
+                  "no block-sized stripe segment (" + std::to_string(det.segments.size()) + " segments)");
+
+  // The weighted regression of the front over the candidate segments.
+  {
+    std::vector<Eigen::Vector2d> pts;
+    std::vector<Eigen::Matrix2d> covs;
+    for (int k : cand)
+      for (int i = det.segments[k].first; i <= det.segments[k].last; ++i) {
+        pts.push_back(det.points_V[i]);
+        covs.push_back(camera_.PointCovariance({det.peaks[i].u_px, det.peaks[i].v_px}, 0.0, noise_.row_sigma_px));
+      }
+    det.front = FitFrontLine(pts, covs);
+  }
+
+  // 7. Association hypotheses: order-preserving assignments, gated on widths and spacings.
+  const int n_blocks = static_cast<int>(pallet_.front_blocks.size());
+  const double log_clutter = -std::log(static_cast<double>(det.roi.row_max - det.roi.row_min + 1));
+  const double log_sample = -std::log(noise_.row_sigma_px) - 0.5 * kLog2Pi;
+  const double log_edge = -std::log(noise_.edge_sigma_px) - 0.5 * kLog2Pi;
+  auto midpoint = [&](const Segment& s) { return 0.5 * (det.points_V[s.first] + det.points_V[s.last]); };
+  std::vector<Eigen::Matrix2d> sample_cov(det.peaks.size(), Eigen::Matrix2d::Identity());
+  for (int k : cand)
+    for (int i = det.segments[k].first; i <= det.segments[k].last; ++i)
+      sample_cov[i] = camera_.PointCovariance({det.peaks[i].u_px, det.peaks[i].v_px}, 0.0, noise_.row_sigma_px);
+  // A segment's direction to the left (towards smaller u), from its weighted line.
+  std::vector<Eigen::Vector2d> seg_dirs(det.segments.size(), Eigen::Vector2d(0.0, 1.0));
+  for (int k : cand) {
+    std::vector<Eigen::Vector2d> pts;
+    std::vector<Eigen::Matrix2d> covs;
+    for (int i = det.segments[k].first; i <= det.segments[k].last; ++i) {
+      pts.push_back(det.points_V[i]);
+      covs.push_back(sample_cov[i]);
+    }
+    const FrontLine fl = FitFrontLine(pts, covs);
+    if (fl.valid) seg_dirs[k] = Eigen::Vector2d(fl.slope, 1.0).normalized();
+  }
+  auto seg_dir = [&](const Segment& s) { return seg_dirs[static_cast<std::size_t>(&s - det.segments.data())]; };
+  std::vector<Assignment> assignments;
+  std::vector<int> current(n_blocks, -1);
+  std::function<void(int, int)> enumerate = [&](int block, int next_cand) {
+    if (block == n_blocks) {
+      Assignment a;
+      a.segment_of_block = current;
+      int assigned = 0, prev = -1;
+      for (int j = 0; j < n_blocks; ++j) {
+        if (current[j] < 0) continue;
+        ++assigned;
+        const Segment& s = det.segments[current[j]];
+        // A segment spans the flat face, with or without its bevels.
+        const Block& bj = pallet_.front_blocks[j];
+        const double lo = bj.width_m - 2.0 * bj.bevel_m, hi = bj.width_m;
+        const double rw = (s.width_m < lo ? s.width_m - lo : (s.width_m > hi ? s.width_m - hi : 0.0)) / options_.width_sigma_m;
+        if (std::abs(rw) > options_.gate_sigmas) return;
+        a.geometry += -0.5 * rw * rw;
+        a.prescore += s.Samples() * (log_sample - log_clutter);
+        if (prev >= 0) {
+          // Coplanar: the front faces lie on one line (the rows behind are 0.5 m deeper).
+          const Segment& sp = det.segments[current[prev]];
+          const Eigen::Vector2d dir = (0.5 * (seg_dir(s) + seg_dir(sp))).normalized();
+          const Eigen::Vector2d dm = midpoint(s) - midpoint(sp);
+          const double rc = (dir.x() * dm.y() - dir.y() * dm.x()) / options_.coplanar_sigma_m;
+          if (std::abs(rc) > options_.gate_sigmas) return;
+          a.geometry += -0.5 * rc * rc;
+          const double d = (midpoint(s) - midpoint(det.segments[current[prev]])).norm();
+          const double rs =
+              (d - std::abs(pallet_.front_blocks[j].center_y_m - pallet_.front_blocks[prev].center_y_m)) / options_.spacing_sigma_m;
+          if (std::abs(rs) > options_.gate_sigmas) return;
+          a.geometry += -0.5 * rs * rs;
+        }
+        prev = j;
+      }
+      if (assigned == 0) return;
+      a.prescore += a.geometry + (n_blocks - assigned) * options_.log_hidden;
+      // All assigned faces on one line: the weighted line's robust chi-square over their
+      // samples (each capped at 9, so a stray sample cannot dominate).
+      if (assigned >= 2) {
+        std::vector<Eigen::Vector2d> pts;
+        std::vector<Eigen::Matrix2d> covs;
+        for (int j = 0; j < n_blocks; ++j) {
+          if (current[j] < 0) continue;
+          const Segment& s = det.segments[current[j]];
+          const double trim = 0.25 * s.Samples();  // the middle half: clear of the bevels
+          for (int i = s.first + static_cast<int>(trim); i <= s.last - static_cast<int>(trim); ++i) {
+            pts.push_back(det.points_V[i]);
+            covs.push_back(sample_cov[i]);
+          }
+        }
+        const FrontLine fl = FitFrontLine(pts, covs);
+        if (fl.valid) {
+          double chi2 = 0.0;
+          for (std::size_t i = 0; i < pts.size(); ++i) {
+            const double r = pts[i].x() - (fl.distance_m + fl.slope * pts[i].y());
+            chi2 += std::min(9.0, r * r / covs[i](0, 0));
+          }
+          a.prescore += -0.5 * chi2 * 2.0;  // the middle half stands for the whole segment
+        }
+      }
+      assignments.push_back(a);
+      return;
+    }
+    current[block] = -1;
+    enumerate(block + 1, next_cand);
+    for (int c = next_cand; c < static_cast<int>(cand.size()); ++c) {
+      current[block] = cand[c];
+      enumerate(block + 1, c + 1);
+    }
+    current[block] = -1;
+  };
+  enumerate(0, 0);
+  if (assignments.empty())
+    return finish(ObservationStatus::kNoPalletInView, "no assignment of the " + std::to_string(cand.size()) +
+                                                          " block-sized segments fits the pallet's block widths and spacing");
+  std::sort(assignments.begin(), assignments.end(),
+            [](const Assignment& a, const Assignment& b) { return a.prescore > b.prescore; });
+  // The plausible ones: within plausible_nats of the best (a block worth of samples
+  // left unexplained costs hundreds of nats, so those drop out when the blocks fit).
+  const double best_prescore = assignments.front().prescore;
+  assignments.erase(std::remove_if(assignments.begin(), assignments.end(),
+                                   [&](const Assignment& a) { return a.prescore < best_prescore - options_.plausible_nats; }),
+                    assignments.end());
+  if (static_cast<int>(assignments.size()) > options_.max_hypotheses) assignments.resize(options_.max_hypotheses);
+
+  // 8. A fit per hypothesis.
+  auto edge_u_pred = [&](const Pose2& X, const EdgeFeature& e, const std::vector<double>& widths, EdgeKind kind) {
+    const Block& b = pallet_.front_blocks[e.block];
+    const double w = widths.empty() ? b.width_m : widths[e.block];
+    const auto uv = camera_.Project(X.TransformPoint(EdgePoint_P(b, w, e.side, kind)));
+    return uv ? uv->x() : nan;
+  };
+  auto flat_samples = [&](const std::vector<int>& seg_of_block, const Pose2* X) {
+    std::vector<StripeSample> out;
+    for (int j = 0; j < n_blocks; ++j) {
+      const int k = seg_of_block[j];
+      if (k < 0) continue;
+      const Segment& s = det.segments[k];
+      const Block& b = pallet_.front_blocks[j];
+      double u_min = -1e9, u_max = 1e9;
+      if (X) {  // the flat face's columns under the pose, less a pixel at each end
+        const auto ur = camera_.Project(X->TransformPoint({0.0, b.center_y_m - b.FlatHalfWidth()}));
+        const auto ul = camera_.Project(X->TransformPoint({0.0, b.center_y_m + b.FlatHalfWidth()}));
+        if (ur && ul) u_min = std::min(ur->x(), ul->x()) + 1.0, u_max = std::max(ur->x(), ul->x()) - 1.0;
+      } else {  // trim the bevels and a pixel from the segment's ends
+        const double xc = camera_.OpticalDepth(midpoint(s));
+        const double trim = (b.bevel_m + 0.002) * cp.focal_px / xc + 1.0;
+        u_min = s.u_left_px + trim;
+        u_max = s.u_right_px - trim;
+      }
+      for (int i = s.first; i <= s.last; ++i)
+        if (det.peaks[i].u_px >= u_min && det.peaks[i].u_px <= u_max)
+          out.push_back({det.peaks[i].u_px, det.peaks[i].v_px, j});
+    }
+    return out;
+  };
+  auto side_edges = [](const std::vector<EdgeFeature>& edges, int block, int side) {
+    return static_cast<int>(
+        std::count_if(edges.begin(), edges.end(), [&](const EdgeFeature& e) { return e.block == block && e.side == side; }));
+  };
+  auto log_likelihood = [&](const Candidate& c) {
+    double ll = -c.fit.cost + c.fit.samples_used * log_sample + c.fit.edges_used * log_edge + c.geometry;
+    // An assigned block's side without any image edge where the hypothesis puts one.
+    for (int j = 0; j < n_blocks; ++j)
+      if (c.hypothesis.segment_of_block[j] >= 0)
+        for (int side = 0; side < 2; ++side)
+          if (side_edges(c.edges, j, side) == 0) ll += options_.log_missing_edge;
+    for (int k : cand)
+      if (std::find(c.hypothesis.segment_of_block.begin(), c.hypothesis.segment_of_block.end(), k) ==
+          c.hypothesis.segment_of_block.end())
+        ll += det.segments[k].Samples() * log_clutter;
+    for (int j = 0; j < n_blocks; ++j) {
+      if (c.hypothesis.segment_of_block[j] >= 0) continue;
+      // A block left unassigned costs log_hidden only if it would be in the image.
+      const Block& b = pallet_.front_blocks[j];
+      const auto ur = camera_.Project(c.fit.X_VP.TransformPoint({0.0, b.center_y_m - 0.5 * b.width_m}));
+      const auto ul = camera_.Project(c.fit.X_VP.TransformPoint({0.0, b.center_y_m + 0.5 * b.width_m}));
+      if (ur && ul && camera_.InImage(*ur) && camera_.InImage(*ul)) ll += options_.log_hidden;
+    }
+    for (const EdgeFeature& e : c.edges)
+      if (e.kind == EdgeKind::kFlatEnd && side_edges(c.edges, e.block, e.side) == 1) ll += options_.log_missed_bevel;
+    return ll;
+  };
+  auto label = [&](const std::vector<int>& seg_of_block, const std::vector<EdgeFeature>& edges) {
+    std::string l, hidden;
+    for (int j = n_blocks - 1; j >= 0; --j) {  // as seen in the image, left to right
+      if (!l.empty()) l += "-";
+      l += seg_of_block[j] >= 0 ? BlockName(j, n_blocks) : "_";
+      if (seg_of_block[j] < 0) hidden += (hidden.empty() ? "" : ",") + BlockName(j, n_blocks);
+    }
+    if (!hidden.empty()) l += " (" + hidden + " not seen)";
+    for (const EdgeFeature& e : edges)
+      if (e.kind == EdgeKind::kFlatEnd && side_edges(edges, e.block, e.side) == 1)
+        l += " (bevel missed: " + BlockName(e.block, n_blocks) + (e.side == 0 ? " right" : " left") + ")";
+    return l;
+  };
+  auto run_fit = [&](Candidate& c, const Pose2& start) {
+    c.fit = FitPalletFront(camera_, pallet_, noise_, c.samples, c.edges, start, options_.fit);
+    if (c.fit.status != FrontFitStatus::kOk) return;
+    // Re-select the flat-face samples under the fitted pose and refit once.
+    std::vector<StripeSample> again = flat_samples(c.hypothesis.segment_of_block, &c.fit.X_VP);
+    if (again.size() >= 3 && again.size() != c.samples.size()) {
+      c.samples = std::move(again);
+      c.fit = FitPalletFront(camera_, pallet_, noise_, c.samples, c.edges, c.fit.X_VP, options_.fit);
+    }
+  };
+
+  // Each assigned block side: the detected edge nearest to the predicted column of its
+  // bevel's outer end, and the one nearest to the flat face's end, within `gate` px (an
+  // image edge serves one of them, the nearer).
+  auto associate_edges = [&](const std::vector<int>& seg_of_block, const Pose2& X, std::vector<double> widths,
+                             double gate) {
+    if (widths.size() != static_cast<std::size_t>(n_blocks)) {
+      widths.resize(n_blocks);
+      for (int j = 0; j < n_blocks; ++j) widths[j] = pallet_.front_blocks[j].width_m;
+    }
+    std::vector<EdgeFeature> out;
+    for (int j = 0; j < n_blocks; ++j) {
+      if (seg_of_block[j] < 0) continue;
+      const Block& b = pallet_.front_blocks[j];
+      const Eigen::Vector2d centre = X.TransformPoint({0.0, b.center_y_m});
+      const auto uv_c = camera_.Project(centre);
+      if (!uv_c) continue;
+      const double xc = camera_.OpticalDepth(centre);
+      for (int side = 0; side < 2; ++side) {
+        const EdgeKind kinds[2] = {EdgeKind::kBevelOuter, EdgeKind::kFlatEnd};
+        double pred[2];
+        for (int k = 0; k < 2; ++k) pred[k] = edge_u_pred(X, {0.0, j, side, kinds[k]}, widths, kinds[k]);
+        if (!std::isfinite(pred[0]) || !std::isfinite(pred[1])) continue;
+        const int u_lo = static_cast<int>(std::floor(std::min(pred[0], pred[1]) - gate)) - 1;
+        const int u_hi = static_cast<int>(std::ceil(std::max(pred[0], pred[1]) + gate)) + 1;
+        const double v_stripe = PredictedStripeRow(camera_, pallet_, X, j, 0.5 * (u_lo + u_hi));
+        const std::vector<ImageEdge> found =
+            FindEdges(bgr, u_lo, u_hi, std::isfinite(v_stripe) ? v_stripe : uv_c->y(), xc, options_, cp.focal_px);
+        int pick[2] = {-1, -1};
+        double dist[2] = {gate, gate};
+        for (int e = 0; e < static_cast<int>(found.size()); ++e) {
+          const double u = found[e].u_px;
+          const double d0 = std::abs(u - pred[0]), d1 = std::abs(u - pred[1]);
+          const int k = d0 <= d1 ? 0 : 1;
+          const double dk = k == 0 ? d0 : d1;
+          if (dk < dist[k]) dist[k] = dk, pick[k] = e;
+        }
+        for (int k = 0; k < 2; ++k)
+          if (pick[k] >= 0) out.push_back({found[pick[k]].u_px, j, side, kinds[k]});
+      }
+    }
+    return out;
+  };
+
+  std::vector<Candidate> fitted;
+  std::vector<std::string> failures;
+  for (const Assignment& a : assignments) {
+    Candidate c;
+    c.geometry = a.geometry;
+    c.hypothesis.segment_of_block = a.segment_of_block;
+    c.samples = flat_samples(a.segment_of_block, nullptr);
+    // The starting pose: the weighted front line of the assigned samples, the lateral
+    // position from the assigned segments' midpoints.
+    std::vector<Eigen::Vector2d> pts;
+    std::vector<Eigen::Matrix2d> covs;
+    for (const StripeSample& s : c.samples) {
+      const auto q = camera_.Triangulate({s.u_px, s.v_px});
+      pts.push_back(*q);
+      covs.push_back(camera_.PointCovariance({s.u_px, s.v_px}, 0.0, noise_.row_sigma_px));
+    }
+    const FrontLine fl = FitFrontLine(pts, covs);
+    const double theta = fl.valid ? fl.theta_rad : 0.0;
+    const Eigen::Vector2d e_y(-std::sin(theta), std::cos(theta));
+    Eigen::Vector2d origin = Eigen::Vector2d::Zero();
+    int n = 0;
+    for (int j = 0; j < n_blocks; ++j) {
+      if (a.segment_of_block[j] < 0) continue;
+      const Segment& s = det.segments[a.segment_of_block[j]];
+      origin += midpoint(s) - pallet_.front_blocks[j].center_y_m * e_y;
+      ++n;
+    }
+    origin /= n;
+    // Edges: the laser-only pose is not enough for the lateral position when the front
+    // faces the camera squarely, so associate edges to their predictions at the start
+    // pose with a wide gate, fit, and associate again with the tight gate.
+    const Pose2 start{origin.x(), origin.y(), theta};
+    double bevel_px = 0.0;
+    for (int j = 0; j < n_blocks; ++j)
+      if (a.segment_of_block[j] >= 0)
+        bevel_px = std::max(bevel_px, pallet_.front_blocks[j].bevel_m * cp.focal_px /
+                                          camera_.OpticalDepth(midpoint(det.segments[a.segment_of_block[j]])));
+    // The segment ends can be off by a bevel (or more where a segment was cut short):
+    // slide the start along the front by up to 1.5 bevels to where the predicted edges
+    // best meet the image's edges, found once in windows that wide.
+    Pose2 start_shifted = start;
+    {
+      const double reach = 1.5 * bevel_px + 3.0;
+      std::vector<std::vector<ImageEdge>> found;
+      std::vector<std::pair<int, int>> sides;
+      for (int j = 0; j < n_blocks; ++j) {
+        if (a.segment_of_block[j] < 0) continue;
+        const Block& b = pallet_.front_blocks[j];
+        const Eigen::Vector2d centre = start.TransformPoint({0.0, b.center_y_m});
+        const auto uv_c = camera_.Project(centre);
+        if (!uv_c) continue;
+        for (int side = 0; side < 2; ++side) {
+          const double p0 = edge_u_pred(start, {0.0, j, side, EdgeKind::kBevelOuter}, {}, EdgeKind::kBevelOuter);
+          if (!std::isfinite(p0)) continue;
+          found.push_back(FindEdges(bgr, static_cast<int>(std::floor(p0 - reach)), static_cast<int>(std::ceil(p0 + reach)),
+                                    uv_c->y(), camera_.OpticalDepth(centre), options_, cp.focal_px));
+          sides.push_back({j, side});
+        }
+      }
+      const double m_per_px = camera_.OpticalDepth(start.Translation()) / cp.focal_px;
+      const double max_shift = 1.5 * bevel_px * m_per_px;
+      const double gate2 = options_.edge_gate_px * options_.edge_gate_px;
+      double best_score = std::numeric_limits<double>::infinity();
+      for (double shift = -max_shift; shift <= max_shift + 1e-12; shift += 0.25 * m_per_px) {
+        const Pose2 X{start.x - std::sin(start.theta) * shift, start.y + std::cos(start.theta) * shift, start.theta};
+        double score = 0.0;
+        for (std::size_t q = 0; q < sides.size(); ++q) {
+          const auto [j, side] = sides[q];
+          for (EdgeKind kind : {EdgeKind::kBevelOuter, EdgeKind::kFlatEnd}) {
+            const double pu = edge_u_pred(X, {0.0, j, side, kind}, {}, kind);
+            double best = gate2;
+            for (const ImageEdge& e : found[q]) best = std::min(best, (e.u_px - pu) * (e.u_px - pu));
+            score += best;
+          }
+        }
+        if (score < best_score - 1e-9 || (std::abs(score - best_score) <= 1e-9 && std::abs(shift) < 1e-12)) {
+          best_score = score;
+          start_shifted = X;
+        }
+      }
+    }
+    c.edges = associate_edges(a.segment_of_block, start_shifted, c.fit.block_widths_m, 2.0 * options_.edge_gate_px);
+    run_fit(c, start_shifted);
+    if (c.fit.status == FrontFitStatus::kOk) {
+      std::vector<EdgeFeature> again = associate_edges(a.segment_of_block, c.fit.X_VP, c.fit.block_widths_m, options_.edge_gate_px);
+      if (again.size() >= 2) {
+        c.edges = std::move(again);
+        run_fit(c, c.fit.X_VP);
+      }
+    }
+    if (c.fit.status != FrontFitStatus::kOk) {
+      failures.push_back(label(a.segment_of_block, c.edges) + ": " + c.fit.message);
+      continue;
+    }
+    c.hypothesis.label = label(a.segment_of_block, c.edges);
+    c.hypothesis.log_likelihood = log_likelihood(c);
+    fitted.push_back(std::move(c));
+  }
+  if (fitted.empty()) {
+    const bool unobservable = !failures.empty() && failures.front().find("ceres::Covariance") != std::string::npos;
+    return finish(unobservable ? ObservationStatus::kUnobservable : ObservationStatus::kTooFewPoints,
+                  "no hypothesis could be fitted: " + failures.front());
+  }
+  std::sort(fitted.begin(), fitted.end(), [](const Candidate& a, const Candidate& b) {
+    return a.hypothesis.log_likelihood > b.hypothesis.log_likelihood;
+  });
+
+  // Missed bevels: for the best assignment, each edge read as the flat face's end
+  // instead where that reading is plausible at the fitted pose; greedily, so that
+  // several missed bevels are found one after the other.
+  {
+    Candidate base = fitted.front();
+    std::vector<bool> tried(base.edges.size(), false);
+    for (int round = 0; round < static_cast<int>(base.edges.size()); ++round) {
+      bool improved = false;
+      Candidate best_variant;
+      std::size_t best_k = 0;
+      for (std::size_t k = 0; k < base.edges.size(); ++k) {
+        const EdgeFeature& e = base.edges[k];
+        if (tried[k] || side_edges(base.edges, e.block, e.side) != 1) continue;
+        const EdgeKind other = e.kind == EdgeKind::kFlatEnd ? EdgeKind::kBevelOuter : EdgeKind::kFlatEnd;
+        const double r = (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, e.kind)) / noise_.edge_sigma_px;
+        const double ra =
+            (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, other)) / noise_.edge_sigma_px;
+        const double approx = base.hypothesis.log_likelihood - 0.5 * (ra * ra - r * r) + options_.log_missed_bevel;
+        if (!(approx > fitted.front().hypothesis.log_likelihood - options_.plausible_nats)) continue;
+        tried[k] = true;
+        Candidate c = base;
+        c.edges[k].kind = other;
+        run_fit(c, base.fit.X_VP);
+        if (c.fit.status != FrontFitStatus::kOk) continue;
+        c.hypothesis.label = label(c.hypothesis.segment_of_block, c.edges);
+        c.hypothesis.log_likelihood = log_likelihood(c);
+        if (c.hypothesis.log_likelihood > base.hypothesis.log_likelihood &&
+            (!improved || c.hypothesis.log_likelihood > best_variant.hypothesis.log_likelihood)) {
+          improved = true;
+          best_variant = c;
+          best_k = k;
+        }
+        fitted.push_back(std::move(c));
+      }
+      if (!improved) break;
+      base = best_variant;
+      tried[best_k] = true;
+    }
+    std::sort(fitted.begin(), fitted.end(), [](const Candidate& a, const Candidate& b) {
+      return a.hypothesis.log_likelihood > b.hypothesis.log_likelihood;
+    });
+    // The same reading reached along two paths is one hypothesis.
+    fitted.erase(std::unique(fitted.begin(), fitted.end(),
+                             [](const Candidate& a, const Candidate& b) { return a.hypothesis.label == b.hypothesis.label; }),
+                 fitted.end());
+  }
+
+  for (Candidate& c : fitted) {
+    c.hypothesis.X_VP = c.fit.X_VP;
+    c.hypothesis.covariance = c.fit.covariance;
+    obs.hypotheses.push_back(c.hypothesis);
+    det.fits.push_back(c.fit);
+  }
+  for (const StripeSample& s : fitted.front().samples) {
+    const auto q = camera_.Triangulate({s.u_px, s.v_px});
+    obs.points.push_back({s.u_px, s.v_px, *q});
+  }
+  const PoseHypothesis& h0 = obs.hypotheses.front();
+  std::string msg = std::to_string(obs.hypotheses.size()) + " hypotheses; best '" + h0.label + "' (" +
+                    std::to_string(fitted.front().fit.samples_used) + " samples, " +
+                    std::to_string(fitted.front().fit.edges_used) + " edges)";
+  if (obs.hypotheses.size() > 1) {
+    const double lead = h0.log_likelihood - obs.hypotheses[1].log_likelihood;
+    msg += ", ahead of '" + obs.hypotheses[1].label + "' by " + Fmt(lead, 1) + " nats";
+    if (lead < options_.ambiguity_nats) return finish(ObservationStatus::kAmbiguous, msg);
+  }
+  return finish(ObservationStatus::kOk, msg);
+}
+
+}  // namespace palletdock::perception

@@ -1,0 +1,357 @@
+#include "palletdock/perception/stripe.h"
+
+#include <Eigen/Cholesky>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/ximgproc/radon_transform.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace palletdock::perception {
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+}
+
+cv::Mat RedFilter(const cv::Mat& bgr, double k, const cv::Rect& roi) {
+  if (bgr.type() != CV_8UC3)
+    throw ValidationError("frame", "must be CV_8UC3 BGR (type " + std::to_string(bgr.type()) + ")");
+  if (!std::isfinite(k) || k <= 0.0) throw ValidationError("red_gain", "must be finite and > 0 (" + std::to_string(k) + ")");
+  if ((roi & cv::Rect(0, 0, bgr.cols, bgr.rows)) != roi)
+    throw ValidationError("roi", "leaves the frame (" + std::to_string(roi.x) + "," + std::to_string(roi.y) + " " +
+                                     std::to_string(roi.width) + "x" + std::to_string(roi.height) + ")");
+  cv::Mat out(roi.height, roi.width, CV_8U);
+  // Fixed point: k in 1/256 steps, exact for the usual small integer and half-integer gains.
+  const int k256 = static_cast<int>(std::lround(k * 256.0));
+  for (int r = 0; r < roi.height; ++r) {
+    const std::uint8_t* p = bgr.ptr<std::uint8_t>(roi.y + r) + 3 * roi.x;
+    std::uint8_t* o = out.ptr<std::uint8_t>(r);
+    for (int c = 0; c < roi.width; ++c, p += 3) {
+      const int v = (k256 * p[2] - 256 * (p[0] + p[1])) >> 8;
+      o[c] = static_cast<std::uint8_t>(std::clamp(v, 0, 255));
+    }
+  }
+  return out;
+}
+
+Roi RoiWithoutPrior(const RangeCamera& camera, int pad_rows) {
+  const auto& p = camera.params();
+  const double r_near = camera.RowAtForwardDistance(p.min_range_m);
+  const double r_far = camera.RowAtForwardDistance(p.max_range_m);
+  Roi roi;
+  roi.col_min = 0;
+  roi.col_max = p.width_px - 1;
+  roi.row_min = std::max(0, static_cast<int>(std::floor(std::min(r_near, r_far))) - pad_rows);
+  roi.row_max = std::min(p.height_px - 1, static_cast<int>(std::ceil(std::max(r_near, r_far))) + pad_rows);
+  return roi;
+}
+
+Roi RoiFromPrior(const RangeCamera& camera, const PalletDescription& pallet, const Gaussian3& prior, double n_sigma,
+                 int pad_rows, int pad_cols) {
+  prior.Validate("prior");
+  const Eigen::Matrix3d l = prior.covariance.llt().matrixL();
+  double y_lo = std::numeric_limits<double>::infinity(), y_hi = -y_lo;
+  for (const Block& b : pallet.front_blocks) {
+    y_lo = std::min(y_lo, b.center_y_m - 0.5 * b.width_m);
+    y_hi = std::max(y_hi, b.center_y_m + 0.5 * b.width_m);
+  }
+  double u_lo = std::numeric_limits<double>::infinity(), u_hi = -u_lo, v_lo = u_lo, v_hi = -u_lo;
+  for (int i = 0; i < 27; ++i) {
+    const Eigen::Vector3d d(i % 3 - 1.0, (i / 3) % 3 - 1.0, i / 9 - 1.0);
+    const Eigen::Vector3d x = prior.mean + (d.norm() > 0 ? n_sigma / d.norm() : 0.0) * (l * d);
+    const Pose2 X_VP = Pose2::FromVector(x);
+    for (double y : {y_lo, 0.5 * (y_lo + y_hi), y_hi}) {
+      const auto uv = camera.Project(X_VP.TransformPoint({0.0, y}));
+      if (!uv) continue;
+      u_lo = std::min(u_lo, uv->x());
+      u_hi = std::max(u_hi, uv->x());
+      v_lo = std::min(v_lo, uv->y());
+      v_hi = std::max(v_hi, uv->y());
+    }
+  }
+  Roi roi;
+  const auto& p = camera.params();
+  if (!(u_lo <= u_hi)) return roi;
+  roi.col_min = std::max(0, static_cast<int>(std::floor(u_lo)) - pad_cols);
+  roi.col_max = std::min(p.width_px - 1, static_cast<int>(std::ceil(u_hi)) + pad_cols);
+  roi.row_min = std::max(0, static_cast<int>(std::floor(v_lo)) - pad_rows);
+  roi.row_max = std::min(p.height_px - 1, static_cast<int>(std::ceil(v_hi)) + pad_rows);
+  return roi;
+}
+
+double StripeLine::RowAt(double u) const {
+  return v0_px + (rho_px + (u - u0_px) * std::sin(angle_rad)) / std::cos(angle_rad);
+}
+
+void RadonOptions::Validate(const std::string& name) const {
+  if (!(angle_min_rad < angle_max_rad) || angle_min_rad < -0.5 * kPi || angle_max_rad > 0.5 * kPi)
+    throw ValidationError(name + ".angle_min_rad", "the band must satisfy -pi/2 <= min < max <= pi/2 (" +
+                                                       std::to_string(angle_min_rad) + ", " + std::to_string(angle_max_rad) + ")");
+  if (!(angle_step_rad > 0.0) || (angle_max_rad - angle_min_rad) / angle_step_rad > 10000)
+    throw ValidationError(name + ".angle_step_rad", "must be > 0 and give <= 10000 angles (" + std::to_string(angle_step_rad) + ")");
+  if (!(threshold_fraction >= 0.0 && threshold_fraction < 1.0))
+    throw ValidationError(name + ".threshold_fraction", "must be in [0, 1) (" + std::to_string(threshold_fraction) + ")");
+  if (min_value < 0 || min_value > 254)
+    throw ValidationError(name + ".min_value", "must be in 0..254 (" + std::to_string(min_value) + ")");
+}
+
+namespace {
+int AngleCount(const RadonOptions& o) {
+  return static_cast<int>(std::lround((o.angle_max_rad - o.angle_min_rad) / o.angle_step_rad)) + 1;
+}
+
+double ParabolaOffset(double a, double b, double c) {
+  const double den = a - 2.0 * b + c;
+  if (!(den < 0.0)) return 0.0;
+  return std::clamp(0.5 * (a - c) / den, -0.5, 0.5);
+}
+}  // namespace
+
+std::vector<StripeLine> RadonLines(const cv::Mat& filtered, const RadonOptions& options, int max_lines,
+                                   double min_relative_score, double min_separation_px) {
+  options.Validate();
+  CV_Assert(filtered.type() == CV_8U);
+  std::vector<StripeLine> lines;
+  if (filtered.empty() || max_lines < 1) return lines;
+  const double u0 = 0.5 * (filtered.cols - 1), v0 = 0.5 * (filtered.rows - 1);
+  double max_value = 0.0;
+  cv::minMaxLoc(filtered, nullptr, &max_value);
+  const int threshold = std::max(options.min_value, static_cast<int>(options.threshold_fraction * max_value));
+  // The voters: pixels above the threshold, with their excess as weight.
+  std::vector<float> du, dv, w;
+  for (int r = 0; r < filtered.rows; ++r) {
+    const std::uint8_t* p = filtered.ptr<std::uint8_t>(r);
+    for (int c = 0; c < filtered.cols; ++c)
+      if (p[c] > threshold) {
+        du.push_back(static_cast<float>(c - u0));
+        dv.push_back(static_cast<float>(r - v0));
+        w.push_back(static_cast<float>(p[c] - threshold));
+      }
+  }
+  if (w.empty()) return lines;
+  const int n_angles = AngleCount(options);
+  const int half = static_cast<int>(std::ceil(0.5 * std::hypot(filtered.cols, filtered.rows))) + 2;
+  const int n_bins = 2 * half + 1;
+  std::vector<float> acc(static_cast<std::size_t>(n_angles) * n_bins, 0.0f);
+  for (int k = 0; k < n_angles; ++k) {
+    const double a = options.angle_min_rad + k * options.angle_step_rad;
+    const float s = static_cast<float>(std::sin(a)), c = static_cast<float>(std::cos(a));
+    float* row = acc.data() + static_cast<std::size_t>(k) * n_bins + half;
+    for (std::size_t i = 0; i < w.size(); ++i) {
+      const float rho = -du[i] * s + dv[i] * c;
+      row[static_cast<int>(std::lrint(rho))] += w[i];
+    }
+  }
+  // The best bin of each rho over all angles, then peaks in rho with separation.
+  std::vector<float> best(static_cast<std::size_t>(n_bins), 0.0f);
+  std::vector<int> best_k(static_cast<std::size_t>(n_bins), 0);
+  for (int k = 0; k < n_angles; ++k) {
+    const float* row = acc.data() + static_cast<std::size_t>(k) * n_bins;
+    for (int b = 0; b < n_bins; ++b)
+      if (row[b] > best[b]) best[b] = row[b], best_k[b] = k;
+  }
+  std::vector<bool> taken(static_cast<std::size_t>(n_bins), false);
+  const int sep = static_cast<int>(std::ceil(min_separation_px));
+  float top = 0.0f;
+  while (static_cast<int>(lines.size()) < max_lines) {
+    int bin = -1;
+    for (int b = 0; b < n_bins; ++b)
+      if (!taken[b] && (bin < 0 || best[b] > best[bin])) bin = b;
+    if (bin < 0 || best[bin] <= 0.0f || (top > 0.0f && best[bin] < min_relative_score * top)) break;
+    if (top == 0.0f) top = best[bin];
+    for (int b = std::max(0, bin - sep); b <= std::min(n_bins - 1, bin + sep); ++b) taken[b] = true;
+    const int k = best_k[bin];
+    const float* row = acc.data() + static_cast<std::size_t>(k) * n_bins;
+    const double frac = (bin > 0 && bin + 1 < n_bins) ? ParabolaOffset(row[bin - 1], row[bin], row[bin + 1]) : 0.0;
+    StripeLine line;
+    line.found = true;
+    line.u0_px = u0;
+    line.v0_px = v0;
+    line.angle_rad = options.angle_min_rad + k * options.angle_step_rad;
+    line.rho_px = bin - half + frac;
+    line.score = best[bin];
+    lines.push_back(line);
+  }
+  return lines;
+}
+
+StripeLine RadonLine(const cv::Mat& filtered, const RadonOptions& options) {
+  const std::vector<StripeLine> lines = RadonLines(filtered, options, 1);
+  if (!lines.empty()) return lines.front();
+  StripeLine none;
+  none.u0_px = 0.5 * (filtered.cols - 1);
+  none.v0_px = 0.5 * (filtered.rows - 1);
+  return none;
+}
+
+StripeLine RadonLineOpenCV(const cv::Mat& filtered, const RadonOptions& options) {
+  options.Validate();
+  CV_Assert(filtered.type() == CV_8U);
+  StripeLine line;
+  line.u0_px = 0.5 * (filtered.cols - 1);
+  line.v0_px = 0.5 * (filtered.rows - 1);
+  if (filtered.empty()) return line;
+  // OpenCV rotates the transposed image, padded into a D x D square centred on (D/2, D/2),
+  // by t degrees and sums each row: a line u cos(b) + ... of the source is a peak at
+  // t = 90 deg - b. Its own threshold-free sum over the raw filtered values.
+  const double deg = 180.0 / kPi;
+  const int n_angles = AngleCount(options);
+  const double step = options.angle_step_rad * deg;
+  const double start = 90.0 - options.angle_max_rad * deg;
+  cv::Mat copy = filtered.clone();
+  cv::Mat radon;
+  cv::ximgproc::RadonTransform(copy, radon, step, start, start + n_angles * step, false, false);
+  double max_value = 0.0;
+  cv::Point at;
+  cv::minMaxLoc(radon, nullptr, &max_value, nullptr, &at);
+  if (max_value <= 0.0) return line;
+  const int d = radon.rows;
+  const int c = d / 2;
+  // Source pixel (u, v) sits at (x', y') = (v + (D - H) / 2, u + (D - W) / 2) of the square.
+  const double u0 = c - (d - filtered.cols) / 2, v0 = c - (d - filtered.rows) / 2;
+  const double t = start + at.x * step;
+  const double b = (90.0 - t) / deg;
+  const double rho_cv = at.y - c;
+  const double rho_0 = -rho_cv;  // about (u0, v0)
+  line.found = true;
+  line.angle_rad = b;
+  line.rho_px = rho_0 + (-(u0 - line.u0_px) * std::sin(b) + (v0 - line.v0_px) * std::cos(b));
+  line.score = max_value;
+  return line;
+}
+
+const char* ToString(PeakEstimator e) {
+  switch (e) {
+    case PeakEstimator::kCentreOfGravity: return "centre_of_gravity";
+    case PeakEstimator::kGaussian3: return "gaussian_3_point";
+    case PeakEstimator::kBlaisRioux: return "blais_rioux";
+  }
+  return "unknown";
+}
+
+double PeakOffset(const float* f, int size, int i0, PeakEstimator estimator) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  if (i0 < 2 || i0 >= size - 2) return nan;
+  auto at = [&](int i) { return std::max(0.0, static_cast<double>(f[i])); };
+  switch (estimator) {
+    case PeakEstimator::kCentreOfGravity: {
+      // Over the pixels above half the peak, contiguous with it (at most +-3).
+      const double half = 0.5 * at(i0);
+      double sw = 0.0, swx = 0.0;
+      for (int i = i0; i >= std::max(0, i0 - 3) && at(i) > half; --i) sw += at(i) - half, swx += (at(i) - half) * (i - i0);
+      for (int i = i0 + 1; i <= std::min(size - 1, i0 + 3) && at(i) > half; ++i)
+        sw += at(i) - half, swx += (at(i) - half) * (i - i0);
+      return sw > 0.0 ? swx / sw : nan;
+    }
+    case PeakEstimator::kGaussian3: {
+      const double a = std::log(std::max(at(i0 - 1), 0.5)), b = std::log(std::max(at(i0), 0.5)),
+                   c = std::log(std::max(at(i0 + 1), 0.5));
+      const double den = a - 2.0 * b + c;
+      if (!(den < 0.0)) return nan;
+      return std::clamp(0.5 * (a - c) / den, -1.0, 1.0);
+    }
+    case PeakEstimator::kBlaisRioux: {
+      // g(i) = f(i-2) + f(i-1) - f(i+1) - f(i+2): a 4th-order derivative filter; the
+      // peak is its zero crossing, linearly interpolated.
+      auto g = [&](int i) {
+        if (i < 2 || i >= size - 2) return nan;
+        return at(i - 2) + at(i - 1) - at(i + 1) - at(i + 2);
+      };
+      // g < 0 before the peak, > 0 after it.
+      const double g0 = g(i0);
+      const int i = g0 <= 0.0 ? i0 : i0 - 1;
+      const double ga = g(i), gb = g(i + 1);
+      if (!(ga <= 0.0 && gb > 0.0)) return g0 == 0.0 ? 0.0 : nan;
+      return (i - i0) + ga / (ga - gb);
+    }
+  }
+  return nan;
+}
+
+void PeakOptions::Validate(const std::string& name) const {
+  if (!std::isfinite(red_gain) || red_gain <= 0.0)
+    throw ValidationError(name + ".red_gain", "must be finite and > 0 (" + std::to_string(red_gain) + ")");
+  if (half_window_px < 1 || half_window_px > 50)
+    throw ValidationError(name + ".half_window_px", "must be in 1..50 (" + std::to_string(half_window_px) + ")");
+  if (!(relative_amplitude >= 0.0 && relative_amplitude < 1.0))
+    throw ValidationError(name + ".relative_amplitude", "must be in [0, 1) (" + std::to_string(relative_amplitude) + ")");
+  if (!std::isfinite(min_amplitude) || min_amplitude < 0.0)
+    throw ValidationError(name + ".min_amplitude", "must be >= 0 (" + std::to_string(min_amplitude) + ")");
+}
+
+std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, const std::vector<StripeLine>& lines,
+                                        const PeakOptions& options) {
+  options.Validate();
+  CV_Assert(bgr.type() == CV_8UC3);
+  std::vector<StripePeak> peaks;
+  if (roi.Empty() || lines.empty()) return peaks;
+  const int hw = options.half_window_px;
+  const int max_size = 2 * hw + 8;
+  float prof[128];
+  std::uint8_t red[128];
+  const float k = static_cast<float>(options.red_gain);
+  peaks.reserve(roi.col_max - roi.col_min + 1);
+  for (int u = roi.col_min; u <= roi.col_max; ++u) {
+   StripePeak best_peak;
+   bool have = false;
+   for (const StripeLine& line : lines) {
+    if (!line.found) continue;
+    const double vl = line.RowAt(u);
+    if (!std::isfinite(vl)) continue;
+    const int lo = std::max(roi.row_min, static_cast<int>(std::floor(vl)) - hw);
+    const int hi = std::min(roi.row_max, static_cast<int>(std::ceil(vl)) + hw);
+    if (hi < lo) continue;
+    // The profile over [lo - 2, hi + 2] (inside the frame) for the estimators' neighbours.
+    const int a = std::max(0, lo - 2), b = std::min(bgr.rows - 1, hi + 2);
+    const int n = b - a + 1;
+    if (n > max_size) continue;
+    for (int v = a; v <= b; ++v) {
+      const std::uint8_t* p = bgr.ptr<std::uint8_t>(v) + 3 * u;
+      prof[v - a] = k * p[2] - p[0] - p[1];
+      red[v - a] = p[2];
+    }
+    int i0 = lo - a;
+    for (int i = lo - a; i <= hi - a; ++i)
+      if (prof[i] > prof[i0]) i0 = i;
+    if (prof[i0] < options.min_amplitude) continue;
+    int clipped = 0;
+    for (int i = std::max(0, i0 - 3); i <= std::min(n - 1, i0 + 3); ++i) clipped += red[i] == 255;
+    const bool saturated = clipped >= 2;
+    // A clipped profile keeps its symmetric flanks: the Blais-Rioux zero crossing (over
+    // +-2 px) still finds its centre; the plateau's centre only when that fails.
+    double off = saturated ? PeakOffset(prof, n, i0, PeakEstimator::kBlaisRioux)
+                           : std::numeric_limits<double>::quiet_NaN();
+    if (saturated && std::isfinite(off)) {
+    } else if (saturated) {
+      // The plateau's centre: centre of gravity of the clipped run (the profile is symmetric).
+      int l = i0, r = i0;
+      while (l > 0 && red[l - 1] == 255) --l;
+      while (r < n - 1 && red[r + 1] == 255) ++r;
+      double sw = 0.0, swx = 0.0;
+      for (int i = l; i <= r; ++i) sw += prof[i], swx += prof[i] * i;
+      off = (sw > 0.0 ? swx / sw : 0.5 * (l + r)) - i0;
+    } else {
+      off = PeakOffset(prof, n, i0, options.estimator);
+    }
+    if (!std::isfinite(off)) continue;
+    if (!have || prof[i0] > best_peak.amplitude) best_peak = {static_cast<double>(u), a + i0 + off, prof[i0], saturated};
+    have = true;
+   }
+   if (have) peaks.push_back(best_peak);
+  }
+  // Drop the columns whose peak is weak against the stripe's typical one (noise where
+  // the laser hits nothing).
+  if (!peaks.empty()) {
+    std::vector<float> amp;
+    amp.reserve(peaks.size());
+    for (const StripePeak& p : peaks) amp.push_back(p.amplitude);
+    const std::size_t q = amp.size() * 9 / 10;
+    std::nth_element(amp.begin(), amp.begin() + q, amp.end());
+    const float floor = static_cast<float>(options.relative_amplitude) * amp[q];
+    peaks.erase(std::remove_if(peaks.begin(), peaks.end(), [&](const StripePeak& p) { return p.amplitude < floor; }),
+                peaks.end());
+  }
+  return peaks;
+}
+
+}  // namespace palletdock::perception

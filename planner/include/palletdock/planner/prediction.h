@@ -1,0 +1,83 @@
+/// @file
+/// A-priori prediction of a plan's outcome (LQG-MP style, BRIEF section 7): before
+/// anything moves, propagate every belief component through the planned moves, the
+/// measurements at each stop, the corrections the vehicle makes from its estimate,
+/// the check at the docking point and the straight drive in, and predict the final
+/// error's distribution in the pallet frame, the failure probability and the
+/// expected time. docs/planner.md derives the stages.
+///
+/// State of the prediction, per component: s = [e; d] (6-D Gaussian), e the deviation
+/// of the vehicle's true pose from the planned posture (pallet frame), d the error of
+/// the vehicle's estimate of X_VP (estimate - truth, vehicle frame).
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "palletdock/model/gaussian.h"
+#include "palletdock/model/measurement_model.h"
+#include "palletdock/model/scenario.h"
+#include "palletdock/planner/plan.h"
+
+namespace palletdock::planner {
+
+/// What the planner knows of the world: the scenario and its measurement model.
+struct WorldModel {
+  explicit WorldModel(const Scenario& s) : scenario(s), measurement(s.MakeMeasurementModel()) {}
+  Scenario scenario;
+  MeasurementModel measurement;
+};
+
+/// A move between two postures (pallet frame) along the shortest Reeds-Shepp path.
+struct MoveCost {
+  double length_m{0.0};
+  double reverse_m{0.0};
+  double time_s{0.0};
+  int cusps{0};
+};
+MoveCost MoveBetween(const WorldModel& world, const Pose2& from_P, const Pose2& to_P);
+
+struct PlanPrediction {
+  bool feasible{false};
+  std::string reason{};              ///< why the plan is infeasible
+  double failure{1.0};               ///< per docking: P(fail | docked), retries included
+  double log_failure{0.0};           ///< natural log of `failure`, accurate when small
+  double accept_probability{1.0};    ///< P(pass the check at the docking point)
+  double expected_time_s{0.0};
+  double path_length_m{0.0};
+  GaussianMixture final_error{};     ///< final pose error (pallet frame), unconditioned
+  /// Predicted estimate covariance (vehicle frame) after each stop's measurement.
+  std::vector<Eigen::Matrix3d> stop_covariance{};
+};
+
+class PlanPredictor {
+ public:
+  explicit PlanPredictor(const WorldModel& world) : world_(world) {}
+
+  /// Predicts `spec` from the current belief (X_VP, current vehicle frame). The vehicle
+  /// navigates on the mean of its most likely component; each component is predicted
+  /// as the truth with that navigation. Precondition: `belief` is valid.
+  PlanPrediction Predict(const GaussianMixture& belief, const PlanSpec& spec) const;
+
+  /// The default rule of the check at the docking point: dock when the probability of
+  /// failing given the estimate is at most P_r (the accepted dockings then fail at a
+  /// rate below P_r, as most pass well inside; docs/planner.md).
+  double DockRisk() const { return world_.scenario.accepted_failure_probability; }
+
+  /// The probability of failing if the vehicle drives straight in now, from a belief
+  /// (X_VP) whose mean is at (or near) the docking point.
+  double FailureIfDockingNow(const GaussianMixture& belief) const;
+
+  const WorldModel& world() const { return world_; }
+
+ private:
+  const WorldModel& world_;
+};
+
+/// The vehicle's pose in the pallet frame that looks at the pallet's origin from
+/// distance `d_m` (along the pallet's -x axis) and lateral offset `y_m`, turned by
+/// `dpsi_rad` from the look-at heading.
+Pose2 LookingPosture(double d_m, double y_m, double dpsi_rad);
+
+}  // namespace palletdock::planner

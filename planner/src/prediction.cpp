@@ -1,0 +1,393 @@
+#include "palletdock/planner/prediction.h"
+
+#include <Eigen/LU>
+#include <cmath>
+#include <numbers>
+
+#include "palletdock/model/docking.h"
+#include "palletdock/model/motion.h"
+#include "palletdock/model/reeds_shepp.h"
+#include "palletdock/planner/box_probability.h"
+
+namespace palletdock::planner {
+
+namespace {
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Vec9 = Eigen::Matrix<double, 9, 1>;
+constexpr int kN = 10;  // s = [e (3); d (3); c (4)]
+using VecN = Eigen::Matrix<double, kN, 1>;
+using MatN = Eigen::Matrix<double, kN, kN>;
+
+// The prediction's state: the true joint of (e, d, c) and the filter's own covariance
+// P (the filter believes each measurement's calibration error independent; the true
+// c is one draw per trial, so its effect on d is carried in the joint exactly).
+struct Joint {
+  VecN m{VecN::Zero()};
+  MatN S{MatN::Zero()};
+  Eigen::Matrix3d P{Eigen::Matrix3d::Identity()};
+};
+
+Pose2 Add(const Pose2& a, const Eigen::Vector3d& d) { return {a.x + d.x(), a.y + d.y(), WrapAngle(a.theta + d.z())}; }
+
+Eigen::Vector3d Diff(const Pose2& a, const Pose2& b) {
+  Eigen::Vector3d v = a.Vector() - b.Vector();
+  v.z() = WrapAngle(v.z());
+  return v;
+}
+
+// Central differences of a map R^N -> R^3 at zero.
+template <int N, class F>
+Eigen::Matrix<double, 3, N> JacobianAtZero(const F& f) {
+  Eigen::Matrix<double, 3, N> j;
+  const double h = 1e-6;
+  for (int c = 0; c < N; ++c) {
+    Eigen::Matrix<double, N, 1> z = Eigen::Matrix<double, N, 1>::Zero();
+    z(c) = h;
+    const Eigen::Vector3d a = f(z);
+    z(c) = -h;
+    const Eigen::Vector3d b = f(z);
+    j.col(c) = (a - b) / (2.0 * h);
+  }
+  return j;
+}
+
+double NormalTwoSidedOutside(double mean, double sd, double half) {
+  // P(|N(mean, sd^2)| > half), without cancellation.
+  return 0.5 * std::erfc((half - mean) / (sd * std::numbers::sqrt2)) +
+         0.5 * std::erfc((half + mean) / (sd * std::numbers::sqrt2));
+}
+
+double NormalInside(double mean, double sd, double half) {
+  return 0.5 * (std::erf((half - mean) / (sd * std::numbers::sqrt2)) + std::erf((half + mean) / (sd * std::numbers::sqrt2)));
+}
+
+// Move from planned posture A to planned posture B (pallet frame) commanded from the
+// estimate; path of length len.
+void MoveStage(const WorldModel& w, const Pose2& A, const Pose2& B, double len, Joint* j) {
+  auto end = [&](const Vec9& z) -> Eigen::Vector3d {
+    const Pose2 X_PV = Add(A, z.segment<3>(0));
+    const Pose2 X_VP = Inverse(X_PV);
+    const Pose2 est = Add(X_VP, z.segment<3>(3));
+    const Pose2 target = Compose(est, B);
+    const Pose2 u = Add(target, z.segment<3>(6));
+    return Diff(Compose(X_PV, u), B);
+  };
+  const Eigen::Matrix<double, 3, 9> J = JacobianAtZero<9>(end);
+  const Pose2 X_VP_A = Inverse(A);
+  const Pose2 t = Compose(X_VP_A, B);
+  const Control u{t.x, t.y, t.theta};
+  const Eigen::Matrix3d F = MotionJacobianState(X_VP_A.Vector(), u);
+  const Eigen::Matrix3d G = MotionJacobianControl(X_VP_A.Vector(), u);
+  const Eigen::Matrix3d Qe = ControlCovariance(w.scenario.execution_noise, u, len);
+  const Eigen::Matrix3d Qo = ControlCovariance(w.scenario.odometry_noise, u, len);
+  MatN phi = MatN::Identity();
+  phi.block<3, 3>(0, 0) = J.block<3, 3>(0, 0);
+  phi.block<3, 3>(0, 3) = J.block<3, 3>(0, 3);
+  phi.block<3, 3>(3, 3) = F;
+  MatN noise = MatN::Zero();
+  noise.block<3, 3>(0, 0) = J.block<3, 3>(0, 6) * Qe * J.block<3, 3>(0, 6).transpose();
+  noise.block<3, 3>(3, 3) = G * Qo * G.transpose();
+  j->m = phi * j->m;
+  j->S = phi * j->S * phi.transpose() + noise;
+  j->P = F * j->P * F.transpose() + G * Qo * G.transpose();
+}
+
+// Kalman update of the estimate error with `frames` frames taken at posture B.
+bool MeasureStage(const WorldModel& w, const Pose2& B, int frames, Joint* j, Eigen::Matrix3d* posterior,
+                  std::string* why) {
+  const Pose2 X_VP = Inverse(B);
+  const auto& cam = w.scenario.camera;
+  if (X_VP.x < cam.min_range_m - 1e-9 || X_VP.x > cam.max_range_m + 1e-9) {
+    *why = "outside the camera's working range (" + std::to_string(X_VP.x) + " m)";
+    return false;
+  }
+  const MeasurementPrediction pred = w.measurement.Predict(X_VP);
+  if (!pred.valid || pred.blocks_visible < 3) {
+    *why = "not all three blocks in view: " + pred.reason;
+    return false;
+  }
+  // The filter's gain from its own model (random / frames + systematic); the true
+  // error: d+ = (I - K) d + K (S c + v), v the frames' mean random noise.
+  const Eigen::Matrix3d R = pred.Covariance(frames);
+  const Eigen::Matrix3d K = j->P * (j->P + R).inverse();
+  MatN phi = MatN::Identity();
+  phi.block<3, 3>(3, 3) = Eigen::Matrix3d::Identity() - K;
+  if (w.measurement.noise().calibration_error)
+    phi.block<3, 4>(3, 6) = K * w.measurement.CalibrationSensitivity(X_VP);
+  MatN noise = MatN::Zero();
+  noise.block<3, 3>(3, 3) = K * (pred.random / std::max(frames, 1)) * K.transpose();
+  j->m = phi * j->m;
+  j->S = phi * j->S * phi.transpose() + noise;
+  j->S = 0.5 * (j->S + j->S.transpose());
+  j->P = (Eigen::Matrix3d::Identity() - K) * j->P;
+  j->P = 0.5 * (j->P + j->P.transpose());
+  *posterior = j->P;
+  return true;
+}
+
+// Straight drive in from planned posture A: the vehicle drives its estimate of the
+// distance to the pallet's face. Returns d(final error)/d(s, drive noise).
+Eigen::Matrix<double, 3, 9> DriveJacobian(const Pose2& A) {
+  auto fin = [&](const Vec9& z) -> Eigen::Vector3d {
+    const Pose2 X_PV = Add(A, z.segment<3>(0));
+    const Pose2 X_VP = Inverse(X_PV);
+    const double drive = X_VP.x + z(3);
+    const Pose2 u{drive + z(6), z(7), z(8)};
+    return Compose(X_PV, u).Vector();
+  };
+  return JacobianAtZero<9>(fin);
+}
+
+// The vehicle's own prediction of its final error, from its estimate: d/ds.
+Eigen::Matrix<double, 3, 6> EstimatedFinalJacobian(const Pose2& A) {
+  auto fhat = [&](const Vec6& z) -> Eigen::Vector3d {
+    const Pose2 X_PV = Add(A, z.segment<3>(0));
+    const Pose2 est_VP = Add(Inverse(X_PV), z.segment<3>(3));
+    const Pose2 est_PV = Inverse(est_VP);
+    return Compose(est_PV, Pose2{est_VP.x, 0.0, 0.0}).Vector();
+  };
+  return JacobianAtZero<6>(fhat);
+}
+
+// Cross-range bound of the check: the largest |estimated final y| at which the
+// probability of leaving +-tol given the estimate (std sd_c) is at most `risk`.
+double AcceptBound(double tol, double sd_c, double risk) {
+  if (NormalTwoSidedOutside(0.0, sd_c, tol) > risk) return 0.0;
+  double lo = 0.0, hi = tol;
+  for (int it = 0; it < 60; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    (NormalTwoSidedOutside(mid, sd_c, tol) > risk ? hi : lo) = mid;
+  }
+  return lo;
+}
+
+Eigen::Matrix<double, 6, 3> StateFromEstimateError(const Pose2& nav_VP) {
+  // d = estimate - truth; e = inv(truth) - inv(estimate) = -J_inv d to first order.
+  auto inv = [&](const Eigen::Vector3d& x) { return Inverse(Pose2::FromVector(x)).Vector(); };
+  Eigen::Matrix3d j_inv;
+  for (int c = 0; c < 3; ++c) {
+    Eigen::Vector3d h = Eigen::Vector3d::Zero();
+    h(c) = 1e-6;
+    Eigen::Vector3d a = inv(nav_VP.Vector() + h) - inv(nav_VP.Vector() - h);
+    a.z() = WrapAngle(a.z());
+    j_inv.col(c) = a / 2e-6;
+  }
+  Eigen::Matrix<double, 6, 3> t;
+  t.topRows<3>() = -j_inv;
+  t.bottomRows<3>() = Eigen::Matrix3d::Identity();
+  return t;
+}
+
+Joint InitialJoint(const Gaussian3& component, const Gaussian3& nav, const SensorNoise& noise) {
+  const Eigen::Matrix<double, 6, 3> t = StateFromEstimateError(Pose2::FromVector(nav.mean));
+  Eigen::Vector3d md = nav.mean - component.mean;
+  md.z() = WrapAngle(md.z());
+  Joint j;
+  j.m.head<6>() = t * md;
+  j.S.topLeftCorner<6, 6>() = t * component.covariance * t.transpose();
+  if (noise.calibration_error)
+    j.S.bottomRightCorner<4, 4>() =
+        Eigen::Vector4d(noise.baseline_sigma_m, noise.tilt_sigma_rad, noise.focal_sigma_px, noise.yaw_sigma_rad)
+            .array()
+            .square()
+            .matrix()
+            .asDiagonal();
+  j.P = nav.covariance;
+  return j;
+}
+}  // namespace
+
+MoveCost MoveBetween(const WorldModel& world, const Pose2& from_P, const Pose2& to_P) {
+  const ReedsSheppPath path = ShortestReedsShepp(from_P, to_P, world.scenario.vehicle.min_turn_radius_m);
+  MoveCost c;
+  c.length_m = path.Length();
+  for (int i = 0; i < path.num_segments(); ++i)
+    if (path.segment(i).length_m < 0.0) c.reverse_m -= path.segment(i).length_m;
+  c.cusps = path.Cusps();
+  c.time_s = (c.length_m - c.reverse_m) / world.scenario.vehicle.speed_forward_mps +
+             c.reverse_m / world.scenario.vehicle.speed_reverse_mps;
+  return c;
+}
+
+Pose2 LookingPosture(double d_m, double y_m, double dpsi_rad) {
+  return {-d_m, y_m, WrapAngle(std::atan2(-y_m, d_m) + dpsi_rad)};
+}
+
+PlanPrediction PlanPredictor::Predict(const GaussianMixture& belief, const PlanSpec& spec) const {
+  PlanPrediction out;
+  const Scenario& sc = world_.scenario;
+  const Pose2 nav_VP = Pose2::FromVector(belief.components[belief.MostLikely()].gaussian.mean);
+  const Pose2 start = Inverse(nav_VP);
+  const Pose2 dock = DockingPose(sc.docking_distance_m);
+  const double min_step = sc.vehicle.min_step_m;
+  const double fps = sc.camera.fps;
+  const Eigen::Vector3d tol = sc.tolerance.Vector();
+
+  // Geometry and time of the plan (the same for every component).
+  std::vector<Pose2> postures{start};
+  for (const Stop& s : spec.stops) postures.push_back(s.X_PV);
+  std::vector<MoveCost> moves;
+  double time = 0.0;
+  for (std::size_t k = 1; k < postures.size(); ++k) {
+    moves.push_back(MoveBetween(world_, postures[k - 1], postures[k]));
+    if (moves.back().length_m < min_step - 1e-9) {
+      out.reason = "stop " + std::to_string(k) + " is " + std::to_string(moves.back().length_m) +
+                   " m from the previous posture, under the smallest step";
+      return out;
+    }
+    time += moves.back().time_s + sc.vehicle.stop_overhead_s + spec.stops[k - 1].frames / fps;
+  }
+  const MoveCost to_dock = MoveBetween(world_, postures.back(), dock);
+  const bool move_to_dock = to_dock.length_m >= min_step - 1e-9;
+  if (!move_to_dock && !spec.stops.empty()) {
+    out.reason = "the last stop is " + std::to_string(to_dock.length_m) + " m from the docking point, under the smallest step";
+    return out;
+  }
+  if (move_to_dock) time += to_dock.time_s + sc.vehicle.stop_overhead_s;
+  if (spec.check_at_dock) time += spec.dock_frames / fps;
+  const Pose2 final_posture = move_to_dock ? dock : postures.back();
+  time += std::abs(Inverse(final_posture).x) / sc.vehicle.speed_forward_mps;
+  out.path_length_m = std::abs(Inverse(final_posture).x);
+  for (const auto& m : moves) out.path_length_m += m.length_m;
+  if (move_to_dock) out.path_length_m += to_dock.length_m;
+
+  const Eigen::Matrix<double, 3, 9> JF = DriveJacobian(final_posture);
+  const Eigen::Matrix<double, 3, 6> JF6 = JF.leftCols<6>();
+  const Eigen::Matrix<double, 3, 3> JFe = JF.rightCols<3>();
+  const double drive = std::abs(Inverse(final_posture).x);
+  const Eigen::Matrix3d Qd = ControlCovariance(sc.execution_noise, {drive, 0.0, 0.0}, drive);
+  const Eigen::Matrix<double, 3, 6> JH = EstimatedFinalJacobian(final_posture);
+  // The nominal final error: zero from the docking point, non-zero when the vehicle
+  // stands too close to it to move and drives in from where it is.
+  const Eigen::Vector3d f0 = Compose(final_posture, Pose2{drive, 0.0, 0.0}).Vector();
+
+  // Propagate each component.
+  struct Result {
+    double weight, accept, accept_and_fail, log_fail;
+  };
+  std::vector<Result> results;
+  double accept_bound = -1.0;
+  const Gaussian3& nav = belief.components[belief.MostLikely()].gaussian;
+  const SensorNoise& noise = world_.measurement.noise();
+  for (std::size_t i = 0; i < belief.components.size(); ++i) {
+    const auto& comp = belief.components[i];
+    if (comp.weight <= 0.0) continue;
+    Joint j = InitialJoint(comp.gaussian, nav, noise);
+    Eigen::Matrix3d post = j.P;
+    const bool record = i == belief.MostLikely();
+    for (std::size_t k = 1; k < postures.size(); ++k) {
+      MoveStage(world_, postures[k - 1], postures[k], moves[k - 1].length_m, &j);
+      std::string why;
+      if (!MeasureStage(world_, postures[k], spec.stops[k - 1].frames, &j, &post, &why)) {
+        out.reason = "stop " + std::to_string(k) + ": " + why;
+        return out;
+      }
+      if (record) out.stop_covariance.push_back(post);
+    }
+    if (move_to_dock) MoveStage(world_, postures.back(), dock, to_dock.length_m, &j);
+    if (spec.check_at_dock) {
+      std::string why;
+      if (!MeasureStage(world_, final_posture, spec.dock_frames, &j, &post, &why)) {
+        out.reason = "check at the docking point: " + why;
+        return out;
+      }
+    }
+    const Eigen::Matrix<double, 6, 6> S6 = j.S.topLeftCorner<6, 6>();
+    const Vec6 m6 = j.m.head<6>();
+    const Eigen::Vector3d f_mean = f0 + JF6 * m6;
+    const Eigen::Matrix3d f_cov = JF6 * S6 * JF6.transpose() + JFe * Qd * JFe.transpose();
+    out.final_error.components.push_back({comp.weight, {f_mean, 0.5 * (f_cov + f_cov.transpose())}, comp.label});
+    Result r{comp.weight, 1.0, 0.0, 0.0};
+    if (!spec.check_at_dock) {
+      r.log_fail = LogBoxFailure(f_mean, f_cov, -tol, tol);
+      r.accept_and_fail = std::exp(r.log_fail);
+    } else {
+      // Joint of (estimated final y, true final y, true final theta).
+      Eigen::Matrix<double, 3, 6> M;
+      M.row(0) = JH.row(1);
+      M.row(1) = JF6.row(1);
+      M.row(2) = JF6.row(2);
+      Eigen::Matrix3d N = Eigen::Matrix3d::Zero();
+      N.row(1) = JFe.row(1);
+      N.row(2) = JFe.row(2);
+      const Eigen::Vector3d z_mean = M * m6 + Eigen::Vector3d(f0.y(), f0.y(), f0.z());
+      Eigen::Matrix3d z_cov = M * S6 * M.transpose() + N * Qd * N.transpose();
+      z_cov = 0.5 * (z_cov + z_cov.transpose());
+      if (accept_bound < 0.0) {
+        // The vehicle's own uncertainty of its final y given its estimate (its filter's
+        // covariance), the rule FailureIfDockingNow applies in closed loop.
+        const Eigen::Matrix<double, 6, 3> t = StateFromEstimateError(Inverse(final_posture));
+        const Eigen::Matrix3d own = JF6 * t * post * t.transpose() * JF6.transpose() + JFe * Qd * JFe.transpose();
+        const double var_c = own(1, 1);
+        accept_bound = AcceptBound(tol.y(), std::sqrt(std::max(var_c, 1e-18)), spec.dock_risk > 0 ? spec.dock_risk : DockRisk());
+        if (accept_bound <= 0.0) {
+          out.reason = "the check at the docking point can never pass: the cross-range error left after it is " +
+                       std::to_string(1e3 * std::sqrt(var_c)) + " mm (1 sigma)";
+          return out;
+        }
+      }
+      const double sd_hat = std::sqrt(z_cov(0, 0));
+      r.accept = NormalInside(z_mean(0), sd_hat, accept_bound);
+      const double inside = BoxProbability(z_mean, z_cov, Eigen::Vector3d(-accept_bound, -tol.y(), -tol.z()),
+                                           Eigen::Vector3d(accept_bound, tol.y(), tol.z()));
+      const double fail_x = NormalTwoSidedOutside(f_mean.x(), std::sqrt(f_cov(0, 0)), tol.x());
+      r.accept_and_fail = std::max(0.0, r.accept - inside) + inside * fail_x;
+    }
+    results.push_back(r);
+  }
+  double accept = 0.0, accept_and_fail = 0.0, total = 0.0;
+  for (const Result& r : results) {
+    total += r.weight;
+    accept += r.weight * r.accept;
+    accept_and_fail += r.weight * r.accept_and_fail;
+  }
+  accept /= total;
+  accept_and_fail /= total;
+  out.accept_probability = accept;
+  if (spec.check_at_dock) {
+    if (accept < 1e-9) {
+      out.reason = "the check at the docking point would almost never pass";
+      return out;
+    }
+    out.failure = std::min(1.0, accept_and_fail / accept);
+    const Pose2 retreat = LookingPosture(sc.docking_distance_m + 1.0, 0.0, 0.0);
+    const double retry = MoveBetween(world_, dock, retreat).time_s + MoveBetween(world_, retreat, dock).time_s +
+                         2.0 * sc.vehicle.stop_overhead_s + 2.0 * spec.dock_frames / fps;
+    time += (1.0 / accept - 1.0) * retry;
+  } else {
+    out.failure = std::min(1.0, accept_and_fail);
+  }
+  out.log_failure = std::log(std::max(out.failure, 1e-300));
+  out.expected_time_s = time;
+  out.final_error.Normalize();
+  out.feasible = true;
+  return out;
+}
+
+double PlanPredictor::FailureIfDockingNow(const GaussianMixture& belief) const {
+  const Scenario& sc = world_.scenario;
+  const Pose2 nav_VP = Pose2::FromVector(belief.components[belief.MostLikely()].gaussian.mean);
+  const Pose2 here = Inverse(nav_VP);
+  const Eigen::Matrix<double, 3, 9> JF = DriveJacobian(here);
+  const double drive = std::abs(nav_VP.x);
+  const Eigen::Matrix3d Qd = ControlCovariance(sc.execution_noise, {drive, 0.0, 0.0}, drive);
+  const Eigen::Vector3d tol = sc.tolerance.Vector();
+  double fail = 0.0, total = 0.0;
+  const Eigen::Matrix<double, 6, 3> t = StateFromEstimateError(nav_VP);
+  for (const auto& comp : belief.components) {
+    Eigen::Vector3d md = nav_VP.Vector() - comp.gaussian.mean;
+    md.z() = WrapAngle(md.z());
+    const Vec6 m6 = t * md;
+    const Eigen::Matrix<double, 6, 6> S6 = t * comp.gaussian.covariance * t.transpose();
+    // Where the vehicle truly ends: its true offset from `here` drives in with it.
+    const Eigen::Vector3d f_nom = FinalError(nav_VP, drive);
+    const Eigen::Vector3d mean = f_nom + JF.leftCols<6>() * m6;
+    const Eigen::Matrix3d cov = JF.leftCols<6>() * S6 * JF.leftCols<6>().transpose() +
+                                JF.rightCols<3>() * Qd * JF.rightCols<3>().transpose();
+    fail += comp.weight * BoxFailure(mean, 0.5 * (cov + cov.transpose()), -tol, tol);
+    total += comp.weight;
+  }
+  return fail / total;
+}
+
+}  // namespace palletdock::planner

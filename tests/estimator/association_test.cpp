@@ -1,0 +1,120 @@
+// Association: two hypotheses per frame, one true, and how fast the true one's
+// weight goes to one.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "palletdock/estimator/estimator.h"
+
+namespace palletdock::estimator {
+namespace {
+
+// Frames of a static vehicle: the true hypothesis z_T = truth + v, v ~ N(0, R), and a
+// wrong association z_F = z_T + delta (a block spacing sideways) whose own
+// log-likelihood is lower by gap. Initialised from the first frame, the two components
+// have equal covariances and means exactly delta apart, so both see the same
+// innovation, the same P + R, and the same gain: the predictive likelihoods cancel and
+// each update adds exactly `gap` to log(w_T / w_F). The cross pairings (component T
+// with z_F and vice versa) sit |delta| = 0.35 m away with sqrt(P + R) ~ 14 mm: squared
+// Mahalanobis ~ 600 against the 0.999 gate of 16.3, so they are gated out. Hence after
+// the initialisation and n updates log(w_T / w_F) = (n + 1) gap, and w_T >= 1 - eps
+// once n >= ceil(log((1 - eps) / eps) / gap) - 1: that is the bound asserted.
+struct TwoHypothesisFrames {
+  std::mt19937_64 rng{5};
+  Eigen::Vector3d truth{2.5, -0.04, 0.06};
+  Eigen::Matrix3d R{Eigen::Vector3d(1e-4, 1e-4, 4e-4).asDiagonal()};
+  Eigen::Vector3d delta{0.0, 0.35, 0.0};
+  double gap{1.0};
+  Observation Next(double time_s) {
+    std::normal_distribution<double> n01;
+    const Eigen::Vector3d z =
+        truth + R.diagonal().cwiseSqrt().cwiseProduct(Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
+    Observation o;
+    o.time_s = time_s;
+    o.status = ObservationStatus::kAmbiguous;
+    o.hypotheses = {{Pose2::FromVector(z + delta), R, -gap, "M-L-x", {}}, {Pose2::FromVector(z), R, 0.0, "R-M-L", {}}};
+    return o;
+  }
+};
+
+double TrueWeight(const Estimator& est) {
+  double w = 0.0;
+  for (const auto& c : est.belief().mixture.components)
+    if (c.label.rfind("R-M-L", 0) == 0 && c.label.find("M-L-x") == std::string::npos) w += c.weight;
+  return w;
+}
+
+TEST(Association, TrueHypothesisGainsExactlyItsLogLikelihoodGapPerUpdate) {
+  EstimatorOptions o;
+  o.systematic = SystematicNoise::kIgnore;
+  o.reduction.prune_weight = 0.0;  // watch the ratio, do not prune it away
+  TwoHypothesisFrames frames;
+  Estimator est(o, std::nullopt);
+  est.Update(frames.Next(0.0));
+  const double eps = 1e-6;
+  const int bound = static_cast<int>(std::ceil(std::log((1.0 - eps) / eps) / frames.gap)) - 1;  // 13
+  for (int n = 1; n <= bound; ++n) {
+    const UpdateSummary s = est.Update(frames.Next(0.1 * n));
+    ASSERT_EQ(s.outcome, UpdateSummary::Outcome::kUpdated);
+    EXPECT_EQ(s.gated, 2) << "the cross pairings must be gated out";
+    ASSERT_EQ(est.belief().mixture.components.size(), 2u);
+    const double w_t = TrueWeight(est);
+    // Round-off in the weights' log-sum-exp: ~1e-15 per update.
+    EXPECT_NEAR(std::log(w_t / (1.0 - w_t)), (n + 1) * frames.gap, 1e-9) << "update " << n;
+  }
+  EXPECT_GE(TrueWeight(est), 1.0 - eps);
+  const auto& top = est.belief().mixture.components[est.belief().mixture.MostLikely()];
+  EXPECT_EQ(top.label.substr(0, 17), "R-M-L|R-M-L|R-M-L");
+  EXPECT_LT((top.gaussian.mean - frames.truth).norm(), 0.02);
+}
+
+// With the default pruning (1e-4) the wrong component is removed once its weight is
+// below it: by the same argument, after ceil(log(1/1e-4 - 1) / gap) - 1 = 9 updates,
+// and the true weight is then exactly one.
+TEST(Association, TrueHypothesisReachesWeightOneWithDefaultPruningWithinTheBound) {
+  EstimatorOptions o;
+  o.systematic = SystematicNoise::kIgnore;
+  TwoHypothesisFrames frames;
+  Estimator est(o, std::nullopt);
+  est.Update(frames.Next(0.0));
+  const int bound = static_cast<int>(std::ceil(std::log(1.0 / o.reduction.prune_weight - 1.0) / frames.gap)) - 1;
+  for (int n = 1; n < bound; ++n) {
+    est.Update(frames.Next(0.1 * n));
+    EXPECT_EQ(est.belief().mixture.components.size(), 2u) << "pruned earlier than the bound allows, update " << n;
+  }
+  est.Update(frames.Next(0.1 * bound));
+  ASSERT_EQ(est.belief().mixture.components.size(), 1u);
+  EXPECT_EQ(est.belief().mixture.components[0].weight, 1.0);
+  EXPECT_EQ(TrueWeight(est), 1.0);
+}
+
+// A clutter child keeps the prediction when the hypotheses are all false: with a
+// single wrong hypothesis far from a confident prediction, clutter wins.
+TEST(Association, ClutterChildKeepsThePredictionAgainstAnImplausibleHypothesis) {
+  EstimatorOptions o;
+  o.systematic = SystematicNoise::kIgnore;
+  o.clutter_probability = 0.05;
+  o.clutter_density = 1.0;
+  o.gate_probability = 1.0 - 1e-9;
+  const Gaussian3 prior{{3.0, 0.0, 0.0}, Eigen::Vector3d(1e-4, 1e-4, 1e-4).asDiagonal()};
+  Estimator est(o, prior);
+  Observation obs;
+  obs.status = ObservationStatus::kOk;
+  obs.hypotheses = {{{3.0, 0.08, 0.0}, Eigen::Matrix3d::Identity() * 1e-4, 0.0, "R-M-L", {}}};
+  est.Update(obs);
+  const auto& c = est.belief().mixture.components;
+  ASSERT_EQ(c.size(), 2u);
+  // Hypothesis: 0.95 N(z; m, P + R), d2 = 0.08^2 / 2e-4 = 32 (inside the 1 - 1e-9
+  // gate, ~44); clutter: 0.05 * density 1.
+  const double l_h = std::log(0.95) - 0.5 * (32.0 + std::log(8e-12) + 3.0 * std::log(2.0 * M_PI));
+  const double l_c = std::log(0.05);
+  EXPECT_EQ(c[0].label, "prior|-");
+  EXPECT_NEAR(c[0].weight, 1.0 / (1.0 + std::exp(l_h - l_c)), 1e-12);
+  EXPECT_GT(c[0].weight, 0.9);
+  EXPECT_EQ(c[0].gaussian.mean, prior.mean);
+  EXPECT_EQ(c[1].label, "prior|R-M-L");
+}
+
+}  // namespace
+}  // namespace palletdock::estimator

@@ -1,0 +1,202 @@
+// The estimator's EKF against a closed-form linear Kalman filter, and its mixture
+// weights against the closed-form predictive likelihood.
+#include <gtest/gtest.h>
+
+#include <Eigen/LU>
+#include <cmath>
+#include <random>
+
+#include "palletdock/estimator/estimator.h"
+
+namespace palletdock::estimator {
+namespace {
+
+Eigen::Matrix3d RandomSpd(std::mt19937_64& rng, double scale) {
+  std::normal_distribution<double> n01;
+  Eigen::Matrix3d a;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) a(i, j) = n01(rng);
+  return scale * (a * a.transpose() + 0.5 * Eigen::Matrix3d::Identity());
+}
+
+EstimatorOptions LinearOptions() {
+  EstimatorOptions o;
+  o.systematic = SystematicNoise::kIgnore;
+  o.gate_probability = 1.0 - 1e-12;  // no gating in the closed-form comparison
+  return o;
+}
+
+// With phi = 0 and no heading variance in Q_u, F = I and G Q_u G^T = blockdiag(Q_xy, 0)
+// whatever the state, so the EKF is the linear Kalman filter x' = x - T, z = x + v.
+// Both run in double precision with the same operations up to reassociation: 1e-9
+// relative is many orders above round-off (~1e-15 per step, 20 steps).
+TEST(Estimator, MatchesClosedFormKalmanFilterOnALinearGaussianCase) {
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> n01;
+  const Gaussian3 prior{{3.0, 0.2, 0.05}, RandomSpd(rng, 1e-3)};
+  Estimator est(LinearOptions(), prior);
+  Eigen::Vector3d x = prior.mean;
+  Eigen::Matrix3d P = prior.covariance;
+  for (int k = 0; k < 20; ++k) {
+    const Control u{0.1, 0.02 * (k % 3 - 1), 0.0};
+    Eigen::Matrix3d Q_u = Eigen::Matrix3d::Zero();
+    Q_u.topLeftCorner<2, 2>() = RandomSpd(rng, 1e-5).topLeftCorner<2, 2>();
+    const Eigen::Matrix3d Q_w = RandomSpd(rng, 1e-7);
+    est.Predict(u, Q_u, 0.5, Q_w);
+    x -= u.Vector();
+    P += Q_u + Q_w;
+
+    const Eigen::Matrix3d R = RandomSpd(rng, 1e-5);
+    const Eigen::Vector3d z = x + 0.01 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+    Observation obs;
+    obs.sequence = static_cast<std::uint64_t>(k);
+    obs.time_s = est.belief().time_s;
+    obs.status = ObservationStatus::kOk;
+    obs.hypotheses.push_back({Pose2::FromVector(z), R, -1.0, "R-M-L", {0, 1, 2}});
+    const UpdateSummary s = est.Update(obs);
+    ASSERT_EQ(s.outcome, UpdateSummary::Outcome::kUpdated) << s.message;
+
+    const Eigen::Matrix3d K = P * (P + R).inverse();
+    x += K * (z - x);
+    const Eigen::Matrix3d I_K = Eigen::Matrix3d::Identity() - K;
+    P = I_K * P * I_K.transpose() + K * R * K.transpose();
+
+    const auto& c = est.belief().mixture.components;
+    ASSERT_EQ(c.size(), 1u);
+    EXPECT_NEAR(c[0].weight, 1.0, 1e-15);
+    EXPECT_LT((c[0].gaussian.mean - x).norm(), 1e-9 * x.norm()) << "step " << k;
+    EXPECT_LT((c[0].gaussian.covariance - P).norm(), 1e-9 * P.norm()) << "step " << k;
+    EXPECT_EQ(est.belief().sequence, static_cast<std::uint64_t>(k));
+  }
+  EXPECT_NEAR(est.belief().time_s, 20 * 0.5, 1e-12);
+  EXPECT_EQ(est.belief().mixture.components[0].label.substr(0, 13), "prior|R-M-L|R");
+}
+
+// With rotation the prediction is the model's first-order propagation (eq. 5) per
+// component, and the calibration cross-covariance moves with F.
+TEST(Estimator, PredictIsTheModelsFirstOrderPropagationAndMovesTheCrossCovariance) {
+  const MeasurementModel model(CameraParams{}, PalletDescription{}, SensorNoise{});
+  Estimator est(EstimatorOptions{}, std::nullopt, &model);
+  Observation obs;
+  obs.status = ObservationStatus::kOk;
+  obs.hypotheses = {{{3.0, 0.1, 0.2}, Eigen::Vector3d(1e-6, 2e-6, 1e-5).asDiagonal(), 0.0, "R-M-L", {}}};
+  est.Update(obs);
+  const Gaussian3 before = est.belief().mixture.components[0].gaussian;
+  const CalibrationCross cross = est.calibration_cross()[0];
+  const Control u{0.4, -0.1, 0.15};
+  const Eigen::Matrix3d q_u = ControlCovariance(MotionNoise{}, u);
+  est.Predict(u, q_u, 2.0);
+  const Gaussian3 expected = PropagateMotion(before, u, q_u);
+  const Gaussian3& got = est.belief().mixture.components[0].gaussian;
+  EXPECT_LT((got.mean - expected.mean).norm(), 1e-15);
+  EXPECT_LT((got.covariance - expected.covariance).norm(), 1e-15 * expected.covariance.norm() + 1e-18);
+  EXPECT_LT((est.calibration_cross()[0] - MotionJacobianState(before.mean, u) * cross).norm(), 1e-15);
+  EXPECT_EQ(est.belief().roi.mean, got.mean);
+}
+
+// Two components (from a first observation with two hypotheses) and one measurement:
+// the posterior weights are w_i N(z; m_i, P_i + R) / sum, computed here directly.
+TEST(Estimator, WeightsFollowThePredictiveLikelihood) {
+  EstimatorOptions o = LinearOptions();
+  o.reduction.merge_cost = 0.0;
+  o.reduction.prune_weight = 0.0;
+  Estimator est(o, std::nullopt);
+  const Eigen::Matrix3d R1 = Eigen::Vector3d(4e-4, 9e-4, 1e-3).asDiagonal();
+  Observation first;
+  first.status = ObservationStatus::kAmbiguous;
+  first.hypotheses = {{{3.0, 0.00, 0.02}, R1, -0.2, "a", {}}, {{3.0, 0.05, 0.0}, R1, -0.9, "b", {}}};
+  ASSERT_EQ(est.Update(first).outcome, UpdateSummary::Outcome::kInitialised);
+  const double w_a0 = std::exp(-0.2) / (std::exp(-0.2) + std::exp(-0.9));
+  ASSERT_EQ(est.belief().mixture.components.size(), 2u);
+  EXPECT_NEAR(est.belief().mixture.components[0].weight, w_a0, 1e-15);
+  EXPECT_EQ(est.belief().mixture.components[0].label, "a");
+
+  const Eigen::Matrix3d R2 = Eigen::Vector3d(1e-4, 1e-4, 2e-4).asDiagonal();
+  const Eigen::Vector3d z(3.01, 0.02, 0.01);
+  Observation second;
+  second.time_s = 0.1;
+  second.status = ObservationStatus::kOk;
+  second.hypotheses = {{Pose2::FromVector(z), R2, 0.0, "c", {}}};
+  ASSERT_EQ(est.Update(second).outcome, UpdateSummary::Outcome::kUpdated);
+  const double la = std::log(w_a0) + Gaussian3{{3.0, 0.0, 0.02}, R1 + R2}.LogDensity(z);
+  const double lb = std::log(1.0 - w_a0) + Gaussian3{{3.0, 0.05, 0.0}, R1 + R2}.LogDensity(z);
+  const double w_a = 1.0 / (1.0 + std::exp(lb - la));
+  const auto& c = est.belief().mixture.components;
+  ASSERT_EQ(c.size(), 2u);
+  const auto& ca = c[0].label == "a|c" ? c[0] : c[1];
+  EXPECT_NEAR(ca.weight, w_a, 1e-12);
+  EXPECT_NEAR(c[0].weight + c[1].weight, 1.0, 1e-15);
+  // The ROI is the moment-matched posterior.
+  const Gaussian3 mm = est.belief().mixture.MomentMatched();
+  EXPECT_LT((est.belief().roi.mean - mm.mean).norm(), 1e-15);
+}
+
+TEST(Estimator, FramesWithoutAPalletPredictOnlyAndFlagTheTrackLostAfterNMisses) {
+  EstimatorOptions o = LinearOptions();
+  o.max_consecutive_misses = 3;
+  const Gaussian3 prior{{4.0, 0.0, 0.0}, Eigen::Vector3d(0.01, 0.01, 0.04).asDiagonal()};
+  Estimator est(o, prior);
+  Observation none;
+  none.status = ObservationStatus::kNoPalletInView;
+  none.message = "no stripe";
+  for (int k = 0; k < 2; ++k) {
+    none.time_s = k;
+    const UpdateSummary s = est.Update(none);
+    EXPECT_EQ(s.outcome, UpdateSummary::Outcome::kPredictOnly);
+    EXPECT_EQ(s.message, "no pose: no_pallet_in_view (no stripe)");
+    EXPECT_FALSE(est.belief().lost);
+  }
+  EXPECT_EQ(est.belief().mixture.components[0].gaussian.mean, prior.mean);
+  none.time_s = 2.0;
+  est.Update(none);
+  EXPECT_TRUE(est.belief().lost);
+  EXPECT_EQ(est.belief().lost_reason, "3 consecutive frames without an update (last: no_pallet_in_view)");
+
+  // A pose far outside the gate: still lost; then a pose reinitialises the track.
+  Observation far;
+  far.time_s = 3.0;
+  far.status = ObservationStatus::kOk;
+  far.hypotheses = {{{6.0, 1.0, 0.5}, Eigen::Matrix3d::Identity() * 1e-4, 0.0, "R-M-L", {}}};
+  o.reinitialise_when_lost = false;
+  Estimator est2(o, prior);
+  for (int k = 0; k < 3; ++k) {
+    far.time_s = k;
+    EXPECT_EQ(est2.Update(far).outcome, UpdateSummary::Outcome::kAllGated);
+  }
+  EXPECT_TRUE(est2.belief().lost);
+  EXPECT_NE(est2.belief().lost_reason.find("3 consecutive frames without an update (last: every hypothesis (1) gated out"),
+            std::string::npos)
+      << est2.belief().lost_reason;
+  far.time_s = 4.0;
+  EXPECT_EQ(est.Update(far).outcome, UpdateSummary::Outcome::kInitialised);
+  EXPECT_FALSE(est.belief().lost);
+  EXPECT_EQ(est.belief().mixture.components[0].label, "R-M-L");
+  EXPECT_EQ(est.belief().mixture.components[0].gaussian.mean, Eigen::Vector3d(6.0, 1.0, 0.5));
+}
+
+// Without a prior the first observation initialises: one component per hypothesis,
+// weighted by the softmax of the log-likelihoods, covariance R (+ the calibration's
+// S Sigma_c S^T with a model and kConsider, with cross-covariance -S Sigma_c).
+TEST(Estimator, InitialisesFromTheFirstObservationWithTheCalibrationTerm) {
+  const MeasurementModel model(CameraParams{}, PalletDescription{}, SensorNoise{});
+  Estimator est(EstimatorOptions{}, std::nullopt, &model);
+  EXPECT_FALSE(est.initialised());
+  est.Predict(Control{0.2, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-6, 1.0);  // nothing to move yet
+  const Eigen::Matrix3d R = Eigen::Vector3d(1e-6, 4e-6, 1e-5).asDiagonal();
+  Observation obs;
+  obs.time_s = 1.0;
+  obs.status = ObservationStatus::kOk;
+  obs.hypotheses = {{{2.0, 0.05, 0.03}, R, 0.0, "R-M-L", {0, 1, 2}}};
+  est.Update(obs);
+  ASSERT_TRUE(est.initialised());
+  const Eigen::Matrix<double, 3, 4> S = model.CalibrationSensitivity({2.0, 0.05, 0.03});
+  const Eigen::Matrix3d expected = R + model.Predict({2.0, 0.05, 0.03}).systematic;
+  EXPECT_LT((est.belief().mixture.components[0].gaussian.covariance - expected).norm(), 1e-12 * expected.norm());
+  const SensorNoise& n = model.noise();
+  const Eigen::Vector4d var(n.baseline_sigma_m * n.baseline_sigma_m, n.tilt_sigma_rad * n.tilt_sigma_rad,
+                            n.focal_sigma_px * n.focal_sigma_px, n.yaw_sigma_rad * n.yaw_sigma_rad);
+  EXPECT_LT((est.calibration_cross()[0] + S * var.asDiagonal()).norm(), 1e-15);
+}
+
+}  // namespace
+}  // namespace palletdock::estimator

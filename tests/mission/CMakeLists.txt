@@ -1,0 +1,1 @@
+palletdock_tests_in_folder(LIBS palletdock::mission)

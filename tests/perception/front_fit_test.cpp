@@ -1,0 +1,148 @@
+#include "palletdock/perception/front_fit.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "palletdock/model/gaussian.h"
+#include "palletdock/model/measurement_model.h"
+
+namespace palletdock::perception {
+namespace {
+
+MeasurementModel Model() {
+  SensorNoise n;
+  n.calibration_error = false;  // the bound covers the random pixel noise only
+  return {CameraParams{}, PalletDescription{}, n};
+}
+
+// Features of MeasurementModel::View at X_VP with N(0, row_sigma) and N(0, edge_sigma)
+// noise: the fit's own input when the image stage is exact up to pixel noise.
+void Sample(const MeasurementModel& m, const FrameView& view, std::mt19937_64& rng, std::vector<StripeSample>* s,
+            std::vector<EdgeFeature>* e) {
+  std::normal_distribution<double> row(0.0, m.noise().row_sigma_px), col(0.0, m.noise().edge_sigma_px);
+  s->clear();
+  e->clear();
+  for (const BlockView& bv : view.blocks) {
+    for (std::size_t j = 0; j < bv.columns.size(); ++j) s->push_back({bv.columns[j], bv.rows[j] + row(rng), bv.block});
+    for (int k = 0; k < 2; ++k) e->push_back({bv.edge_uv[k].x() + col(rng), bv.block, k, EdgeKind::kOuterCorner});
+  }
+}
+
+TEST(FrontFit, RecoversTheExactPoseFromNoiseFreeFeatures) {
+  const MeasurementModel m = Model();
+  const Pose2 truth{2.3, 0.05, 0.2};
+  const FrameView view = m.View(truth);
+  std::vector<StripeSample> s;
+  std::vector<EdgeFeature> e;
+  for (const BlockView& bv : view.blocks) {
+    for (std::size_t j = 0; j < bv.columns.size(); ++j) s.push_back({bv.columns[j], bv.rows[j], bv.block});
+    for (int k = 0; k < 2; ++k) e.push_back({bv.edge_uv[k].x(), bv.block, k, EdgeKind::kOuterCorner});
+  }
+  const FrontFitResult r = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, {2.2, 0.0, 0.1});
+  ASSERT_EQ(r.status, FrontFitStatus::kOk) << r.message;
+  // Noise-free features: the solution is exact up to the solver's tolerance.
+  EXPECT_NEAR(r.X_VP.x, truth.x, 1e-7);
+  EXPECT_NEAR(r.X_VP.y, truth.y, 1e-7);
+  EXPECT_NEAR(r.X_VP.theta, truth.theta, 1e-8);
+  EXPECT_LT(r.chi2_samples + r.chi2_edges, 1e-6);
+}
+
+// Over n noisy samples the std of the pose error must match the Cramer-Rao bound, and
+// the covariance the fit reports must match the empirical one. The sample std of n
+// draws has relative std 1/sqrt(2n) (4.1 % for n = 300); the tolerance is 4 of those.
+class FrontFitBound : public ::testing::TestWithParam<Pose2> {};
+
+TEST_P(FrontFitBound, PoseErrorStdReachesTheCramerRaoBoundAndMatchesTheReportedCovariance) {
+  const MeasurementModel m = Model();
+  const Pose2 truth = GetParam();
+  const FrameView view = m.View(truth);
+  ASSERT_TRUE(view.all_blocks_visible) << view.reason;
+  const MeasurementPrediction crlb = m.CramerRaoBound(truth);
+  ASSERT_TRUE(crlb.valid);
+  const int n = 300;
+  std::mt19937_64 rng(42);
+  std::vector<StripeSample> s;
+  std::vector<EdgeFeature> e;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d sum2 = Eigen::Matrix3d::Zero(), reported = Eigen::Matrix3d::Zero();
+  for (int i = 0; i < n; ++i) {
+    Sample(m, view, rng, &s, &e);
+    const Pose2 start{truth.x + 0.02, truth.y - 0.02, truth.theta + 0.03};
+    const FrontFitResult r = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, start);
+    ASSERT_EQ(r.status, FrontFitStatus::kOk) << r.message;
+    const Eigen::Vector3d err(r.X_VP.x - truth.x, r.X_VP.y - truth.y, WrapAngle(r.X_VP.theta - truth.theta));
+    sum += err;
+    sum2 += err * err.transpose();
+    reported += r.covariance / n;
+  }
+  const Eigen::Vector3d mean = sum / n;
+  const Eigen::Matrix3d cov = (sum2 - n * mean * mean.transpose()) / (n - 1);
+  const double tol = 4.0 / std::sqrt(2.0 * n);
+  for (int k = 0; k < 3; ++k) {
+    const double sd = std::sqrt(cov(k, k)), bound = std::sqrt(crlb.random(k, k));
+    EXPECT_NEAR(sd / bound, 1.0, tol) << "component " << k << " std " << sd << " bound " << bound;
+    EXPECT_NEAR(std::sqrt(reported(k, k)) / sd, 1.0, tol) << "component " << k;
+    // Unbiased: the mean error within 4 standard errors.
+    EXPECT_LT(std::abs(mean(k)), 4.0 * sd / std::sqrt(n)) << "component " << k;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(WorkingRange, FrontFitBound,
+                         ::testing::Values(Pose2{1.2, 0.0, 0.0}, Pose2{2.5, 0.05, 0.15}, Pose2{3.8, -0.1, -0.2}));
+
+TEST(FrontFit, FitsBlockWidthsWithAPriorWithoutBiasingThePose) {
+  const MeasurementModel m = Model();
+  PalletDescription worn = m.pallet();
+  worn.front_blocks[1].width_m = 0.150;  // the truth differs from the nominal description by 5 mm
+  const MeasurementModel truth_model(m.camera().params(), worn, m.noise());
+  const Pose2 truth{1.5, 0.0, 0.1};
+  const FrameView view = truth_model.View(truth);
+  std::vector<StripeSample> s;
+  std::vector<EdgeFeature> e;
+  for (const BlockView& bv : view.blocks) {
+    for (std::size_t j = 0; j < bv.columns.size(); ++j) s.push_back({bv.columns[j], bv.rows[j], bv.block});
+    for (int k = 0; k < 2; ++k) e.push_back({bv.edge_uv[k].x(), bv.block, k, EdgeKind::kOuterCorner});
+  }
+  FrontFitOptions o;
+  o.width_prior_sigma_m = 0.01;
+  const FrontFitResult r = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, truth, o);
+  ASSERT_EQ(r.status, FrontFitStatus::kOk) << r.message;
+  // Noise-free edges pin the middle width: the prior (1 cm) pulls it by a fraction
+  // (edge information per width ~ (f / x_c / 0.3 px)^2 / 2 >> 1 / 1 cm^2), well under 1 mm.
+  EXPECT_NEAR(r.block_widths_m[1], 0.150, 1e-3);
+  EXPECT_NEAR(r.X_VP.y, truth.y, 5e-4);
+  // With the width held at the nominal value instead, the middle block's edges pull y
+  // off by a fraction of the 5 mm: the fitted width removes that.
+  const FrontFitResult fixed = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, truth);
+  EXPECT_LT(std::abs(r.X_VP.y - truth.y), std::abs(fixed.X_VP.y - truth.y) + 1e-9);
+}
+
+TEST(FrontFit, ReportsUnobservableWhenOneBlockFaceHasNoEdges) {
+  const MeasurementModel m = Model();
+  const Pose2 truth{2.0, 0.0, 0.0};
+  const FrameView view = m.View(truth);
+  std::vector<StripeSample> s;
+  for (const BlockView& bv : view.blocks)
+    if (bv.block == 1)
+      for (std::size_t j = 0; j < bv.columns.size(); ++j) s.push_back({bv.columns[j], bv.rows[j], bv.block});
+  // Facing the camera squarely, a face line alone says nothing about the lateral position.
+  const FrontFitResult r = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, {}, truth);
+  EXPECT_EQ(r.status, FrontFitStatus::kUnobservable);
+  EXPECT_NE(r.message.find("do not determine"), std::string::npos) << r.message;
+}
+
+TEST(FrontFit, RejectsAnUnknownBlockIndex) {
+  const MeasurementModel m = Model();
+  std::vector<StripeSample> s{{600, 500, 0}, {601, 500, 0}, {602, 500, 7}};
+  try {
+    FitPalletFront(m.camera(), m.pallet(), m.noise(), s, {}, {2.0, 0.0, 0.0});
+    FAIL() << "expected ValidationError";
+  } catch (const ValidationError& e) {
+    EXPECT_EQ(e.field(), "samples[2].block");
+  }
+}
+
+}  // namespace
+}  // namespace palletdock::perception

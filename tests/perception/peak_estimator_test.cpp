@@ -1,0 +1,98 @@
+// The three sub-pixel stripe-centre estimators compared by measured error on synthetic
+// Gaussian profiles (sigma 1.2 px, the renderer's), pixel-integrated, with read noise
+// and 8-bit quantisation; the comparison that chose PeakOptions' default estimator.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "palletdock/perception/stripe.h"
+
+namespace palletdock::perception {
+namespace {
+
+struct Error {
+  double bias{0.0}, rms{0.0};
+  int failed{0};
+};
+
+// n profiles with a true centre uniform in [-0.5, 0.5) px about pixel 8 of 17.
+Error Measure(PeakEstimator e, double amplitude, double noise_dn, int n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> centre(-0.5, 0.5);
+  std::normal_distribution<double> noise(0.0, noise_dn);
+  const double sigma = 1.2;
+  Error out;
+  double sum = 0.0, sum2 = 0.0;
+  int ok = 0;
+  for (int k = 0; k < n; ++k) {
+    const double c = 8.0 + centre(rng);
+    float f[17];
+    for (int i = 0; i < 17; ++i) {
+      // Pixel-integrated Gaussian (the pixel's area average).
+      const double a = (i - 0.5 - c) / (std::sqrt(2.0) * sigma), b = (i + 0.5 - c) / (std::sqrt(2.0) * sigma);
+      const double value = amplitude * sigma * std::sqrt(3.14159265358979323846 / 2.0) * (std::erf(b) - std::erf(a));
+      f[i] = static_cast<float>(std::clamp(std::round(value + noise(rng)), 0.0, 255.0));
+    }
+    int i0 = 2;
+    for (int i = 2; i < 15; ++i)
+      if (f[i] > f[i0]) i0 = i;
+    const double off = PeakOffset(f, 17, i0, e);
+    if (!std::isfinite(off)) {
+      ++out.failed;
+      continue;
+    }
+    const double err = i0 + off - c;
+    sum += err;
+    sum2 += err * err;
+    ++ok;
+  }
+  out.bias = sum / ok;
+  out.rms = std::sqrt(sum2 / ok);
+  return out;
+}
+
+TEST(PeakEstimator, BlaisRiouxHasTheSmallestWorstCaseErrorOnGaussianProfiles) {
+  const PeakEstimator all[3] = {PeakEstimator::kCentreOfGravity, PeakEstimator::kGaussian3, PeakEstimator::kBlaisRioux};
+  // Peak levels of the stripe from beyond 4 m (about 40 DN) to 1 m (about 220 DN), read noise 1.5 DN.
+  for (double amplitude : {40.0, 80.0, 160.0, 220.0}) {
+    Error err[3];
+    for (int k = 0; k < 3; ++k) err[k] = Measure(all[k], amplitude, 1.5, 20000, 11);
+    std::printf("amplitude %5.0f DN:", amplitude);
+    for (int k = 0; k < 3; ++k)
+      std::printf("  %s rms %.4f bias %+.4f (failed %d)", ToString(all[k]), err[k].rms, err[k].bias, err[k].failed);
+    std::printf("\n");
+    // 20000 profiles: each rms is known to ~0.5 % (1 / sqrt(2n)); the margins below are larger.
+    const double best = std::min({err[0].rms, err[1].rms, err[2].rms});
+    if (amplitude <= 160.0) {
+      // Where the stripe is weak (far away) and the error matters, Blais-Rioux is best.
+      EXPECT_LT(err[2].rms, 0.97 * err[0].rms) << amplitude;
+      EXPECT_LT(err[2].rms, 0.97 * err[1].rms) << amplitude;
+    }
+    // Everywhere within 15 % of the best (at 220 DN the 3-point Gaussian is ~12 % better).
+    EXPECT_LT(err[2].rms, 1.15 * best) << amplitude;
+    EXPECT_EQ(err[2].failed, 0);
+    for (int k = 0; k < 3; ++k) EXPECT_LT(std::abs(err[k].bias), 0.005) << ToString(all[k]) << " " << amplitude;
+    // Its error stays below the row noise the measurement model assumes (0.1 px).
+    EXPECT_LT(err[2].rms, 0.1) << amplitude;
+  }
+  EXPECT_EQ(PeakOptions{}.estimator, PeakEstimator::kBlaisRioux);
+}
+
+TEST(PeakEstimator, ReturnsNaNAtTheProfileBorder) {
+  const float f[7] = {0, 1, 2, 3, 2, 1, 0};
+  EXPECT_TRUE(std::isnan(PeakOffset(f, 7, 1, PeakEstimator::kGaussian3)));
+  for (PeakEstimator e : {PeakEstimator::kCentreOfGravity, PeakEstimator::kGaussian3, PeakEstimator::kBlaisRioux})
+    EXPECT_NEAR(PeakOffset(f, 7, 3, e), 0.0, 1e-12) << ToString(e);
+  // A profile with its peak a quarter pixel right of index 3: each estimator moves right.
+  const float g[7] = {0, 10, 60, 100, 80, 20, 0};
+  for (PeakEstimator e : {PeakEstimator::kCentreOfGravity, PeakEstimator::kGaussian3, PeakEstimator::kBlaisRioux}) {
+    const double off = PeakOffset(g, 7, 3, e);
+    EXPECT_GT(off, 0.05) << ToString(e);
+    EXPECT_LT(off, 0.5) << ToString(e);
+  }
+}
+
+}  // namespace
+}  // namespace palletdock::perception

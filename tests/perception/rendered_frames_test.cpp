@@ -1,0 +1,229 @@
+// Perception on the simulator's rendered frames: accuracy against the frame's truth,
+// the peak estimators compared on real stripes, and the robustness cases of issue 4.
+#include <gtest/gtest.h>
+
+#include <Eigen/LU>
+#include <cmath>
+#include <cstdio>
+#include <opencv2/imgproc.hpp>
+
+#include "palletdock/model/scenario.h"
+#include "palletdock/perception/pipeline.h"
+#include "palletdock/sim/renderer.h"
+
+namespace palletdock::perception {
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+Scenario Default() {
+  Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/default.json");
+  s.sensor_noise.calibration_error = false;  // the nominal camera renders: no systematic error
+  return s;
+}
+
+struct Rig {
+  Scenario scenario;
+  sim::Scene scene;
+  sim::Renderer renderer;
+  Perception perception;
+  explicit Rig(const Scenario& s, std::uint64_t seed = 3)
+      : scenario(s),
+        scene(s, seed),
+        renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, seed), s.render),
+        perception(s.camera, s.pallet, s.sensor_noise) {}
+};
+
+// The best hypothesis assigns each block the segment that covers its truth columns.
+bool AssignmentIsTrue(const PoseHypothesis& h, const PerceptionDetails& d, const sim::FrameTruth& truth) {
+  for (int j = 0; j < static_cast<int>(h.segment_of_block.size()); ++j) {
+    const int k = h.segment_of_block[j];
+    if (k < 0) continue;
+    const Segment& s = d.segments[k];
+    int own = 0;
+    for (int i = s.first; i <= s.last; ++i) {
+      const sim::ColumnTruth& c = truth.columns[static_cast<std::size_t>(d.peaks[i].u_px)];
+      own += c.block == j && (c.label == sim::SurfaceLabel::kBlockFace || c.label == sim::SurfaceLabel::kBevel);
+    }
+    if (2 * own <= s.Samples()) return false;
+  }
+  return true;
+}
+
+// The pose error against the reported covariance: squared Mahalanobis distance. For a
+// consistent estimate it is chi-square with 3 dof; 16.3 is its 0.999 quantile.
+double Nees(const PoseHypothesis& h, const Pose2& truth) {
+  const Eigen::Vector3d e(h.X_VP.x - truth.x, h.X_VP.y - truth.y, WrapAngle(h.X_VP.theta - truth.theta));
+  return e.dot(h.covariance.inverse() * e);
+}
+
+class RenderedPose : public ::testing::TestWithParam<Pose2> {};
+
+TEST_P(RenderedPose, FindsTheTrueAssociationAndAPoseConsistentWithItsCovariance) {
+  Rig rig(Default());
+  const Pose2 truth = GetParam();
+  const sim::RenderedFrame f = rig.renderer.Render(truth, 17);
+  PerceptionDetails d;
+  const Observation o = rig.perception.Process(f.image, std::nullopt, &d);
+  ASSERT_TRUE(o.HasPose()) << ToString(o.status) << ": " << o.message;
+  const PoseHypothesis& h = o.hypotheses.front();
+  EXPECT_TRUE(AssignmentIsTrue(h, d, f.truth)) << h.label;
+  for (int j = 0; j < 3; ++j) EXPECT_GE(h.segment_of_block[j], 0) << "block " << j << " in view but unassigned";
+  // Rendered noise is a little above the model's row_sigma_px (speckle), so allow the
+  // chi-square 0.999 quantile scaled by (1.25)^2.
+  EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25) << h.label << " x " << h.X_VP.x << " y " << h.X_VP.y << " theta "
+                                               << h.X_VP.theta;
+  EXPECT_FALSE(o.points.empty());
+  EXPECT_GT(o.processing_time_s, 0.0);
+}
+
+INSTANTIATE_TEST_SUITE_P(WorkingRange, RenderedPose,
+                         ::testing::Values(Pose2{1.2, 0.03, 5 * kDeg}, Pose2{2.0, 0.0, 0.0}, Pose2{2.5, -0.1, -12 * kDeg},
+                                           Pose2{3.0, -0.1, 20 * kDeg}, Pose2{4.0, 0.1, -15 * kDeg}));
+
+TEST(RenderedFrames, PriorRoiGivesTheSamePoseAsTheFullBand) {
+  Rig rig(Default());
+  const Pose2 truth{2.6, 0.05, 8 * kDeg};
+  const sim::RenderedFrame f = rig.renderer.Render(truth, 5);
+  Gaussian3 prior;
+  prior.mean = Eigen::Vector3d(2.62, 0.04, 7 * kDeg);
+  prior.covariance = Eigen::Vector3d(0.02 * 0.02, 0.02 * 0.02, 2 * kDeg * 2 * kDeg).asDiagonal();
+  PerceptionDetails with, without;
+  const Observation a = rig.perception.Process(f.image, prior, &with);
+  const Observation b = rig.perception.Process(f.image, std::nullopt, &without);
+  ASSERT_TRUE(a.HasPose()) << a.message;
+  ASSERT_TRUE(b.HasPose()) << b.message;
+  EXPECT_LT(with.roi.Rect().area(), without.roi.Rect().area() / 2);
+  // The same stripe samples and edges: the same estimate up to the solver's tolerance.
+  EXPECT_NEAR(a.hypotheses[0].X_VP.x, b.hypotheses[0].X_VP.x, 1e-4);
+  EXPECT_NEAR(a.hypotheses[0].X_VP.y, b.hypotheses[0].X_VP.y, 1e-4);
+  EXPECT_NEAR(a.hypotheses[0].X_VP.theta, b.hypotheses[0].X_VP.theta, 1e-4);
+}
+
+// The three estimators on the rendered stripe (pixel-integrated profile, speckle and
+// read noise) against the truth rows of the block-face columns.
+TEST(RenderedFrames, BlaisRiouxRowErrorOnBlockFacesIsWithinAFewPercentOfTheBest) {
+  Rig rig(Default());
+  const PeakEstimator all[3] = {PeakEstimator::kCentreOfGravity, PeakEstimator::kGaussian3, PeakEstimator::kBlaisRioux};
+  double sum2[3] = {0, 0, 0};
+  int n[3] = {0, 0, 0};
+  for (double range : {1.2, 2.0, 3.0, 4.0}) {
+    for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+      const Pose2 truth{range, 0.0, 0.0};
+      const sim::RenderedFrame f = rig.renderer.Render(truth, seed);
+      PerceptionDetails d;
+      rig.perception.Process(f.image, std::nullopt, &d);
+      ASSERT_FALSE(d.lines.empty());
+      for (int k = 0; k < 3; ++k) {
+        PeakOptions po;
+        po.estimator = all[k];
+        for (const StripePeak& p : FindStripePeaks(f.image, d.roi, d.lines, po)) {
+          const sim::ColumnTruth& c = f.truth.columns[static_cast<std::size_t>(p.u_px)];
+          if (c.label != sim::SurfaceLabel::kBlockFace || p.saturated) continue;
+          const double e = p.v_px - c.row_px;
+          if (std::abs(e) > 1.0) continue;  // another surface's stripe in that column
+          sum2[k] += e * e;
+          ++n[k];
+        }
+      }
+    }
+  }
+  double rms[3];
+  for (int k = 0; k < 3; ++k) {
+    rms[k] = std::sqrt(sum2[k] / n[k]);
+    std::printf("%s: rms row error %.4f px over %d block-face columns\n", ToString(all[k]), rms[k], n[k]);
+  }
+  const double best = std::min({rms[0], rms[1], rms[2]});
+  // Over ~2000 columns each rms is known to ~2 % (1 / sqrt(2n)); the estimators share
+  // the speckle, which dominates, so they differ by a few percent only.
+  EXPECT_LT(rms[2], 1.05 * best);
+}
+
+TEST(RenderedFrames, NoPalletInViewGivesNoPose) {
+  Rig rig(Default());
+  const sim::RenderedFrame f = rig.renderer.Render({2.0, 3.0, 0.0}, 1);  // 3 m to the side: outside the view
+  const Observation o = rig.perception.Process(f.image);
+  EXPECT_FALSE(o.HasPose()) << ToString(o.status) << ": " << o.message;
+  EXPECT_TRUE(o.status == ObservationStatus::kNoPalletInView || o.status == ObservationStatus::kTooFewPoints)
+      << ToString(o.status);
+  EXPECT_FALSE(o.message.empty());
+}
+
+TEST(RenderedFrames, OneBlockOccludedLeavesItUnassignedAndThePoseGood) {
+  Rig rig(Default());
+  const Pose2 truth{2.0, 0.0, 0.0};
+  sim::RenderedFrame f = rig.renderer.Render(truth, 2);
+  // A dark object in front of the right block: cover its columns from the top of the image.
+  const auto& e = f.truth.block_edges[0];
+  const int u0 = static_cast<int>(std::floor(std::min(e.edge_uv[0].x(), e.edge_uv[1].x()))) - 4;
+  const int u1 = static_cast<int>(std::ceil(std::max(e.edge_uv[0].x(), e.edge_uv[1].x()))) + 4;
+  cv::rectangle(f.image, cv::Rect(u0, 0, u1 - u0, f.image.rows), cv::Scalar(20, 20, 20), cv::FILLED);
+  PerceptionDetails d;
+  const Observation o = rig.perception.Process(f.image, std::nullopt, &d);
+  ASSERT_TRUE(o.HasPose()) << o.message;
+  const PoseHypothesis& h = o.hypotheses.front();
+  EXPECT_EQ(h.segment_of_block[0], -1) << h.label;
+  EXPECT_GE(h.segment_of_block[1], 0) << h.label;
+  EXPECT_GE(h.segment_of_block[2], 0) << h.label;
+  EXPECT_NE(h.label.find("R not seen"), std::string::npos) << h.label;
+  EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25);
+}
+
+TEST(RenderedFrames, RedDistractorBesideThePalletIsNotTakenForABlock) {
+  Rig rig(Default());
+  const Pose2 truth{2.5, 0.0, 0.0};
+  sim::RenderedFrame f = rig.renderer.Render(truth, 4);
+  // A red object as wide as a block at the stripe's rows, 0.2 m beside the left block.
+  const double row = f.truth.columns[640].row_px;
+  const double u_left = f.truth.block_edges[2].edge_uv[1].x();
+  const int w = static_cast<int>(0.1 * 1400 / 2.5);
+  cv::rectangle(f.image, cv::Rect(static_cast<int>(u_left) - 110 - w, static_cast<int>(row) - 3, w, 7),
+                cv::Scalar(30, 30, 230), cv::FILLED);
+  PerceptionDetails d;
+  const Observation o = rig.perception.Process(f.image, std::nullopt, &d);
+  ASSERT_TRUE(o.HasPose()) << o.message;
+  EXPECT_TRUE(AssignmentIsTrue(o.hypotheses.front(), d, f.truth)) << o.hypotheses.front().label;
+  EXPECT_LT(Nees(o.hypotheses.front(), truth), 16.3 * 1.25 * 1.25);
+}
+
+TEST(RenderedFrames, SaturatedStripeStillGivesAGoodPose) {
+  Scenario s = Default();
+  s.render.peak_at_1m = 900.0;  // clipped at 255 over the whole working range
+  Rig rig(s);
+  const Pose2 truth{1.5, 0.02, 6 * kDeg};
+  const sim::RenderedFrame f = rig.renderer.Render(truth, 6);
+  PerceptionDetails d;
+  const Observation o = rig.perception.Process(f.image, std::nullopt, &d);
+  ASSERT_TRUE(o.HasPose()) << o.message;
+  int saturated = 0;
+  for (const StripePeak& p : d.peaks) saturated += p.saturated;
+  EXPECT_GT(saturated, static_cast<int>(d.peaks.size()) / 2);
+  EXPECT_TRUE(AssignmentIsTrue(o.hypotheses.front(), d, f.truth));
+  // The plateau's centre is coarser than a peak fit: allow 3x the reported std.
+  const PoseHypothesis& h = o.hypotheses.front();
+  EXPECT_LT(Nees(h, truth), 16.3 * 9.0);
+}
+
+TEST(RenderedFrames, BadImagesGiveBadImageWithAMessage) {
+  const Scenario s = Default();
+  const Perception p(s.camera, s.pallet, s.sensor_noise);
+  const Observation empty = p.Process(cv::Mat());
+  EXPECT_EQ(empty.status, ObservationStatus::kBadImage);
+  EXPECT_EQ(empty.message, "empty image");
+  const Observation gray = p.Process(cv::Mat(960, 1280, CV_8UC1, cv::Scalar(10)));
+  EXPECT_EQ(gray.status, ObservationStatus::kBadImage);
+  EXPECT_EQ(gray.message, "expected an 8-bit 3-channel BGR image, got 1 channel(s) of depth 0");
+  const Observation odd = p.Process(cv::Mat(961, 1279, CV_8UC3, cv::Scalar(10, 10, 10)));
+  EXPECT_EQ(odd.status, ObservationStatus::kBadImage);
+  EXPECT_EQ(odd.message, "image is 1279x961, the camera's is 1280x960");
+  const Observation black = p.Process(cv::Mat(960, 1280, CV_8UC3, cv::Scalar(0, 0, 0)));
+  EXPECT_EQ(black.status, ObservationStatus::kBadImage);
+  EXPECT_EQ(black.message, "the image is black in the region of interest");
+  const Observation grey = p.Process(cv::Mat(960, 1280, CV_8UC3, cv::Scalar(90, 90, 90)));
+  EXPECT_EQ(grey.status, ObservationStatus::kNoPalletInView);
+  EXPECT_EQ(grey.message, "no laser stripe in the region of interest");
+  for (const Observation* o : {&empty, &gray, &odd, &black, &grey}) EXPECT_FALSE(o->HasPose());
+}
+
+}  // namespace
+}  // namespace palletdock::perception

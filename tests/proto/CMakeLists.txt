@@ -1,0 +1,2 @@
+palletdock_test(codec LIBS palletdock::proto)
+palletdock_test(corpus LIBS palletdock::proto)
