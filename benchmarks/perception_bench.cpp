@@ -24,7 +24,8 @@ struct Fixture {
     scenario = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/default.json");
     scenario.sensor_noise.calibration_error = false;
     const sim::Scene scene(scenario, 7);
-    const sim::Renderer renderer(scene, sim::DrawTrueCamera(scenario.camera, scenario.sensor_noise, 7), scenario.render);
+    const sim::Renderer renderer(scene, sim::DrawTrueCamera(scenario.camera, scenario.sensor_noise, 7),
+                                 scenario.render);
     const Pose2 X{2.5, 0.05, 0.1};
     frame = renderer.Render(X, 11).image;
     const Roi roi = RoiWithoutPrior(RangeCamera(scenario.camera));
@@ -42,14 +43,16 @@ const Fixture& Get() {
 void BM_RadonOpenCV(benchmark::State& state) {
   const Fixture& f = Get();
   for (auto _ : state) benchmark::DoNotOptimize(RadonLineOpenCV(f.roi_filtered));
-  state.SetLabel(std::to_string(f.roi_filtered.cols) + "x" + std::to_string(f.roi_filtered.rows) + " ROI, +-6 deg band");
+  state.SetLabel(std::to_string(f.roi_filtered.cols) + "x" + std::to_string(f.roi_filtered.rows) +
+                 " ROI, +-6 deg band");
 }
 BENCHMARK(BM_RadonOpenCV)->Unit(benchmark::kMillisecond)->Iterations(3);
 
 void BM_RadonOwn(benchmark::State& state) {
   const Fixture& f = Get();
   for (auto _ : state) benchmark::DoNotOptimize(RadonLine(f.roi_filtered));
-  state.SetLabel(std::to_string(f.roi_filtered.cols) + "x" + std::to_string(f.roi_filtered.rows) + " ROI, +-6 deg band");
+  state.SetLabel(std::to_string(f.roi_filtered.cols) + "x" + std::to_string(f.roi_filtered.rows) +
+                 " ROI, +-6 deg band");
 }
 BENCHMARK(BM_RadonOwn)->Unit(benchmark::kMillisecond);
 

@@ -40,7 +40,8 @@ struct Options {
 bool TrueAssignment(const PoseHypothesis& h, const perception::PerceptionDetails& d, const sim::FrameTruth& truth) {
   for (int j = 0; j < static_cast<int>(h.segment_of_block.size()); ++j) {
     int face_columns = 0;
-    for (const sim::ColumnTruth& c : truth.columns) face_columns += c.block == j && c.label == sim::SurfaceLabel::kBlockFace;
+    for (const sim::ColumnTruth& c : truth.columns)
+      face_columns += c.block == j && c.label == sim::SurfaceLabel::kBlockFace;
     const int k = h.segment_of_block[j];
     if (k < 0) {
       if (face_columns >= 3) return false;
@@ -82,14 +83,15 @@ int Run(const Options& o) {
   }
   const MeasurementModel model = s.MakeMeasurementModel();
   const perception::Perception perception(s.camera, s.pallet, s.sensor_noise);
-  std::printf("palletdock accuracy: scenario %s (%s), %d frames per range, lateral %.3f m, yaw %.1f deg, seed %llu,\n"
-              "  roi %s, jitter %.1f mm, calibration error %s; errors of the best hypothesis against the truth\n",
-              s.name.c_str(), o.scenario.c_str(), o.frames, o.lateral_m, o.yaw_deg,
-              static_cast<unsigned long long>(o.seed), o.roi.c_str(), 1e3 * o.jitter_m, o.calibration_error ? "on" : "off");
+  std::printf(
+      "palletdock accuracy: scenario %s (%s), %d frames per range, lateral %.3f m, yaw %.1f deg, seed %llu,\n"
+      "  roi %s, jitter %.1f mm, calibration error %s; errors of the best hypothesis against the truth\n",
+      s.name.c_str(), o.scenario.c_str(), o.frames, o.lateral_m, o.yaw_deg, static_cast<unsigned long long>(o.seed),
+      o.roi.c_str(), 1e3 * o.jitter_m, o.calibration_error ? "on" : "off");
   std::printf("  std/crlb and reported/std per component; mm for x and y, mrad for theta\n\n");
-  std::printf("%5s %5s | %7s %7s %7s | %6s %6s %7s | %6s %6s %7s | %5s %5s %5s | %5s %5s %5s | %6s %6s | %6s\n", "range",
-              "valid", "bias x", "bias y", "bias th", "std x", "std y", "std th", "crlb x", "crlb y", "crlb th", "s/c x",
-              "s/c y", "s/c t", "r/s x", "r/s y", "r/s t", "misas", "row px", "ms");
+  std::printf("%5s %5s | %7s %7s %7s | %6s %6s %7s | %6s %6s %7s | %5s %5s %5s | %5s %5s %5s | %6s %6s | %6s\n",
+              "range", "valid", "bias x", "bias y", "bias th", "std x", "std y", "std th", "crlb x", "crlb y",
+              "crlb th", "s/c x", "s/c y", "s/c t", "r/s x", "r/s y", "r/s t", "misas", "row px", "ms");
   nlohmann::json rows = nlohmann::json::array();
   std::vector<double> rs, sx, sy, st;
   for (std::size_t ri = 0; ri < ranges.size(); ++ri) {
@@ -150,11 +152,12 @@ int Run(const Options& o) {
     const double median_ms = times.empty() ? 0.0 : 1e3 * times[times.size() / 2];
     const double mis_rate = valid > 0 ? static_cast<double>(misassociated) / valid : 0.0;
     const double row_rms = rown > 0 ? std::sqrt(row2 / rown) : 0.0;
-    std::printf("%5.2f %5d | %7.3f %7.3f %7.3f | %6.3f %6.3f %7.3f | %6.3f %6.3f %7.3f | %5.2f %5.2f %5.2f | %5.2f %5.2f %5.2f | %6.3f %6.3f | %6.2f\n",
-                r, valid, 1e3 * bias(0), 1e3 * bias(1), 1e3 * bias(2), 1e3 * sd(0), 1e3 * sd(1), 1e3 * sd(2),
-                1e3 * crlb_sd(0), 1e3 * crlb_sd(1), 1e3 * crlb_sd(2), sd(0) / crlb_sd(0), sd(1) / crlb_sd(1),
-                sd(2) / crlb_sd(2), reported(0) / sd(0), reported(1) / sd(1), reported(2) / sd(2), mis_rate, row_rms,
-                median_ms);
+    std::printf(
+        "%5.2f %5d | %7.3f %7.3f %7.3f | %6.3f %6.3f %7.3f | %6.3f %6.3f %7.3f | %5.2f %5.2f %5.2f | %5.2f %5.2f %5.2f "
+        "| %6.3f %6.3f | %6.2f\n",
+        r, valid, 1e3 * bias(0), 1e3 * bias(1), 1e3 * bias(2), 1e3 * sd(0), 1e3 * sd(1), 1e3 * sd(2), 1e3 * crlb_sd(0),
+        1e3 * crlb_sd(1), 1e3 * crlb_sd(2), sd(0) / crlb_sd(0), sd(1) / crlb_sd(1), sd(2) / crlb_sd(2),
+        reported(0) / sd(0), reported(1) / sd(1), reported(2) / sd(2), mis_rate, row_rms, median_ms);
     rows.push_back({{"range_m", r},
                     {"frames", o.frames},
                     {"valid", valid},
@@ -170,17 +173,14 @@ int Run(const Options& o) {
   }
   const double ex = LogSlope(rs, sx), ey = LogSlope(rs, sy), et = LogSlope(rs, st);
   std::printf("\nexponents of std against range: x %.2f, y %.2f, theta %.2f (seed: r^2, r, r^2.5)\n", ex, ey, et);
-  std::printf("(model std = the measurement model's one-frame std incl. its calibration term when on; row px = rms\n"
-              " stripe-row error of the block-face columns against the truth; ms = median processing time)\n");
+  std::printf(
+      "(model std = the measurement model's one-frame std incl. its calibration term when on; row px = rms\n"
+      " stripe-row error of the block-face columns against the truth; ms = median processing time)\n");
   if (!o.json_out.empty()) {
-    const nlohmann::json out{{"scenario", s.name},
-                             {"frames", o.frames},
-                             {"lateral_m", o.lateral_m},
-                             {"yaw_rad", o.yaw_deg * kDeg},
-                             {"seed", o.seed},
-                             {"calibration_error", o.calibration_error},
-                             {"ranges", rows},
-                             {"exponents", {{"x", ex}, {"y", ey}, {"theta", et}}}};
+    const nlohmann::json out{{"scenario", s.name},       {"frames", o.frames},
+                             {"lateral_m", o.lateral_m}, {"yaw_rad", o.yaw_deg * kDeg},
+                             {"seed", o.seed},           {"calibration_error", o.calibration_error},
+                             {"ranges", rows},           {"exponents", {{"x", ex}, {"y", ey}, {"theta", et}}}};
     std::ofstream(o.json_out) << out.dump(2) << "\n";
     std::printf("wrote %s\n", o.json_out.c_str());
   }
@@ -196,8 +196,9 @@ const CommandRegistration kRegistration("accuracy", [](CLI::App& app, int* exit_
   cmd->add_option("--lateral", opts->lateral_m, "lateral offset of the pallet, m")->capture_default_str();
   cmd->add_option("--yaw", opts->yaw_deg, "pallet yaw, deg")->capture_default_str();
   cmd->add_option("--seed", opts->seed, "seed of scenes, cameras and noise")->capture_default_str();
-  cmd->add_option("--roi", opts->roi, "prior: ROI from a prediction off the truth by N(0, diag(3 cm, 3 cm, 2 deg)^2); "
-                                      "band: the whole 1-4 m band")
+  cmd->add_option("--roi", opts->roi,
+                  "prior: ROI from a prediction off the truth by N(0, diag(3 cm, 3 cm, 2 deg)^2); "
+                  "band: the whole 1-4 m band")
       ->capture_default_str()
       ->check(CLI::IsMember({"prior", "band"}));
   cmd->add_option("--jitter", opts->jitter_m, "per-frame pose jitter half-width, m (theta: this over 0.35 m)")

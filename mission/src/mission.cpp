@@ -110,7 +110,9 @@ MissionResult RunMission(const Scenario& sc, std::uint64_t seed, const MissionOp
       if (d != planner::Decision::kDock)
         estimator.Predict(rec.drive.odometry, rec.drive.odometry_covariance, rec.drive.duration_s);
     }
-    frames = d == planner::Decision::kDock ? 0 : std::max(1, rec.plan.next_frames);
+    // The frames the plan asks for at the next posture (0: move on without looking,
+    // as the straight policy does on its way to the docking point).
+    frames = d == planner::Decision::kDock ? 0 : rec.plan.next_frames;
     r.steps.push_back(std::move(rec));
     if (d == planner::Decision::kDock) {
       const Pose2 X_VP = vehicle.TrueRelativePose(r.X_WP);

@@ -101,9 +101,12 @@ struct WidthPrior {
 // (depth along x, inset from the outer side) of an edge kind.
 std::pair<double, double> EdgeOffsets(const Block& b, EdgeKind kind) {
   switch (kind) {
-    case EdgeKind::kOuterCorner: return {0.0, 0.0};
-    case EdgeKind::kBevelOuter: return {b.bevel_m, 0.0};
-    case EdgeKind::kFlatEnd: return {0.0, b.bevel_m};
+    case EdgeKind::kOuterCorner:
+      return {0.0, 0.0};
+    case EdgeKind::kBevelOuter:
+      return {b.bevel_m, 0.0};
+    case EdgeKind::kFlatEnd:
+      return {0.0, b.bevel_m};
   }
   return {0.0, 0.0};
 }
@@ -135,8 +138,8 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   const int n_blocks = static_cast<int>(pallet.front_blocks.size());
   for (std::size_t i = 0; i < samples.size(); ++i)
     if (samples[i].block < 0 || samples[i].block >= n_blocks)
-      throw ValidationError("samples[" + std::to_string(i) + "].block", "no such block (" +
-                                                                          std::to_string(samples[i].block) + ")");
+      throw ValidationError("samples[" + std::to_string(i) + "].block",
+                            "no such block (" + std::to_string(samples[i].block) + ")");
   for (std::size_t i = 0; i < edges.size(); ++i)
     if (edges[i].block < 0 || edges[i].block >= n_blocks || edges[i].side < 0 || edges[i].side > 1)
       throw ValidationError("edges[" + std::to_string(i) + "]", "no such block edge (block " +
@@ -162,8 +165,8 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   const double inv_row = 1.0 / noise.row_sigma_px, inv_edge = 1.0 / noise.edge_sigma_px;
   for (const StripeSample& s : samples) {
     const auto [o, d] = camera.ColumnRay(s.u_px);
-    auto* cost = new ceres::AutoDiffCostFunction<StripeCost, 1, 3>(new StripeCost{
-        cam, s.v_px, o.x(), o.y(), d.x(), d.y(), pallet.front_blocks[s.block].center_y_m, inv_row});
+    auto* cost = new ceres::AutoDiffCostFunction<StripeCost, 1, 3>(
+        new StripeCost{cam, s.v_px, o.x(), o.y(), d.x(), d.y(), pallet.front_blocks[s.block].center_y_m, inv_row});
     problem.AddResidualBlock(cost, &loss, pose);
   }
   std::vector<bool> has_edge(n_blocks, false);
@@ -209,7 +212,8 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
     out.chi2_samples += std::isfinite(r) ? r * r : 1e6;
   }
   for (const EdgeFeature& e : edges) {
-    const Eigen::Vector2d p = out.X_VP.TransformPoint(EdgePoint_P(pallet.front_blocks[e.block], widths[e.block], e.side, e.kind));
+    const Eigen::Vector2d p =
+        out.X_VP.TransformPoint(EdgePoint_P(pallet.front_blocks[e.block], widths[e.block], e.side, e.kind));
     double u_pred = 0.0;
     cam.Project(p.x(), p.y(), &u_pred, static_cast<double*>(nullptr));
     const double r = (e.u_px - u_pred) * inv_edge;

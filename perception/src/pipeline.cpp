@@ -1,14 +1,13 @@
 #include "palletdock/perception/pipeline.h"
 
 #include <Eigen/LU>
-#include <opencv2/imgproc.hpp>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <functional>
 #include <limits>
 #include <numeric>
+#include <opencv2/imgproc.hpp>
 
 namespace palletdock::perception {
 namespace {
@@ -52,7 +51,8 @@ FrontLine FitFrontLine(const std::vector<Eigen::Vector2d>& p, const std::vector<
 
 void PerceptionOptions::Validate(const std::string& name) const {
   auto positive = [&](const char* field, double v) {
-    if (!std::isfinite(v) || v <= 0.0) throw ValidationError(name + "." + field, "must be > 0 (" + std::to_string(v) + ")");
+    if (!std::isfinite(v) || v <= 0.0)
+      throw ValidationError(name + "." + field, "must be > 0 (" + std::to_string(v) + ")");
   };
   positive("red_gain", red_gain);
   positive("roi_n_sigma", roi_n_sigma);
@@ -65,7 +65,8 @@ void PerceptionOptions::Validate(const std::string& name) const {
   positive("ambiguity_nats", ambiguity_nats);
   positive("plausible_nats", plausible_nats);
   if (!std::isfinite(log_missing_edge) || log_missing_edge > 0.0)
-    throw ValidationError(name + ".log_missing_edge", "must be a log-probability <= 0 (" + std::to_string(log_missing_edge) + ")");
+    throw ValidationError(name + ".log_missing_edge",
+                          "must be a log-probability <= 0 (" + std::to_string(log_missing_edge) + ")");
   positive("coplanar_sigma_m", coplanar_sigma_m);
   if (!(amplitude_jump > 1.0))
     throw ValidationError(name + ".amplitude_jump", "must be > 1 (" + std::to_string(amplitude_jump) + ")");
@@ -74,7 +75,8 @@ void PerceptionOptions::Validate(const std::string& name) const {
   if (min_points < 3) throw ValidationError(name + ".min_points", "must be >= 3 (" + std::to_string(min_points) + ")");
   positive("bend_chi2", bend_chi2);
   positive("bend_min_rad", bend_min_rad);
-  if (max_lines < 1 || max_lines > 16) throw ValidationError(name + ".max_lines", "must be in 1..16 (" + std::to_string(max_lines) + ")");
+  if (max_lines < 1 || max_lines > 16)
+    throw ValidationError(name + ".max_lines", "must be in 1..16 (" + std::to_string(max_lines) + ")");
   if (max_column_gap < 0 || max_column_gap > 50)
     throw ValidationError(name + ".max_column_gap", "must be in 0..50 (" + std::to_string(max_column_gap) + ")");
   if (!std::isfinite(edge_min_strength) || edge_min_strength < 0.0)
@@ -183,9 +185,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
                                                     std::to_string(bgr.channels()) + " channel(s) of depth " +
                                                     std::to_string(bgr.depth()));
   if (bgr.cols != cp.width_px || bgr.rows != cp.height_px)
-    return finish(ObservationStatus::kBadImage, "image is " + std::to_string(bgr.cols) + "x" + std::to_string(bgr.rows) +
-                                                    ", the camera's is " + std::to_string(cp.width_px) + "x" +
-                                                    std::to_string(cp.height_px));
+    return finish(ObservationStatus::kBadImage, "image is " + std::to_string(bgr.cols) + "x" +
+                                                    std::to_string(bgr.rows) + ", the camera's is " +
+                                                    std::to_string(cp.width_px) + "x" + std::to_string(cp.height_px));
 
   // 1-2. ROI and colour filter.
   det.roi = prior ? RoiFromPrior(camera_, pallet_, *prior, options_.roi_n_sigma) : RoiWithoutPrior(camera_);
@@ -208,9 +210,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   det.lines = lines;
   det.peaks = FindStripePeaks(bgr, det.roi, lines, options_.peaks);
   if (static_cast<int>(det.peaks.size()) < options_.min_points)
-    return finish(ObservationStatus::kTooFewPoints,
-                  "only " + std::to_string(det.peaks.size()) + " stripe samples (at least " +
-                      std::to_string(options_.min_points) + " needed)");
+    return finish(ObservationStatus::kTooFewPoints, "only " + std::to_string(det.peaks.size()) +
+                                                        " stripe samples (at least " +
+                                                        std::to_string(options_.min_points) + " needed)");
 
   // 4. Triangulation.
   const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -244,7 +246,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       m /= (b - a + 1);
       Eigen::Matrix2d c = Eigen::Matrix2d::Zero();
       for (int k = a; k <= b; ++k) c += (det.points_V[k] - m) * (det.points_V[k] - m).transpose();
-      const double h = 0.5 * (c(0, 0) + c(1, 1)), d = std::sqrt(0.25 * (c(0, 0) - c(1, 1)) * (c(0, 0) - c(1, 1)) + c(0, 1) * c(0, 1));
+      const double h = 0.5 * (c(0, 0) + c(1, 1)),
+                   d = std::sqrt(0.25 * (c(0, 0) - c(1, 1)) * (c(0, 0) - c(1, 1)) + c(0, 1) * c(0, 1));
       const double ang = 0.5 * std::atan2(2.0 * c(0, 1), c(0, 0) - c(1, 1));  // major axis angle
       return std::make_pair(h - d, ang);
     };
@@ -254,7 +257,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const double all = sse(a, b).first;
         double var = 0.0;
         for (int k = a; k <= b; k += std::max(1, (b - a) / 8))
-          var = std::max(var, camera_.PointCovariance({det.peaks[k].u_px, det.peaks[k].v_px}, 0.0, noise_.row_sigma_px)(0, 0));
+          var = std::max(
+              var, camera_.PointCovariance({det.peaks[k].u_px, det.peaks[k].v_px}, 0.0, noise_.row_sigma_px)(0, 0));
         int best = -1;
         double best_gain = 0.0;
         for (int m = a + min_piece - 1; m <= b - min_piece; ++m) {
@@ -274,17 +278,17 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     };
     split(i, j, 0);
     for (const auto& [a, b] : pieces) {
-    Segment s;
-    s.first = a;
-    s.last = b;
-    s.u_left_px = det.peaks[a].u_px;
-    s.u_right_px = det.peaks[b].u_px;
-    s.width_m = (det.points_V[b] - det.points_V[a]).norm();
-    double depth = 0.0;
-    for (int k = a; k <= b; ++k) depth += det.points_V[k].x();
-    s.depth_m = depth / (b - a + 1);
-    s.candidate = s.Samples() >= 3 && s.width_m >= options_.min_segment_m && s.width_m <= options_.max_segment_m;
-    det.segments.push_back(s);
+      Segment s;
+      s.first = a;
+      s.last = b;
+      s.u_left_px = det.peaks[a].u_px;
+      s.u_right_px = det.peaks[b].u_px;
+      s.width_m = (det.points_V[b] - det.points_V[a]).norm();
+      double depth = 0.0;
+      for (int k = a; k <= b; ++k) depth += det.points_V[k].x();
+      s.depth_m = depth / (b - a + 1);
+      s.candidate = s.Samples() >= 3 && s.width_m >= options_.min_segment_m && s.width_m <= options_.max_segment_m;
+      det.segments.push_back(s);
     }
     i = j + 1;
   }
@@ -344,7 +348,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         // A segment spans the flat face, with or without its bevels.
         const Block& bj = pallet_.front_blocks[j];
         const double lo = bj.width_m - 2.0 * bj.bevel_m, hi = bj.width_m;
-        const double rw = (s.width_m < lo ? s.width_m - lo : (s.width_m > hi ? s.width_m - hi : 0.0)) / options_.width_sigma_m;
+        const double rw =
+            (s.width_m < lo ? s.width_m - lo : (s.width_m > hi ? s.width_m - hi : 0.0)) / options_.width_sigma_m;
         if (std::abs(rw) > options_.gate_sigmas) return;
         a.geometry += -0.5 * rw * rw;
         a.prescore += s.Samples() * (log_sample - log_clutter);
@@ -357,8 +362,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
           if (std::abs(rc) > options_.gate_sigmas) return;
           a.geometry += -0.5 * rc * rc;
           const double d = (midpoint(s) - midpoint(det.segments[current[prev]])).norm();
-          const double rs =
-              (d - std::abs(pallet_.front_blocks[j].center_y_m - pallet_.front_blocks[prev].center_y_m)) / options_.spacing_sigma_m;
+          const double rs = (d - std::abs(pallet_.front_blocks[j].center_y_m - pallet_.front_blocks[prev].center_y_m)) /
+                            options_.spacing_sigma_m;
           if (std::abs(rs) > options_.gate_sigmas) return;
           a.geometry += -0.5 * rs * rs;
         }
@@ -403,16 +408,18 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   };
   enumerate(0, 0);
   if (assignments.empty())
-    return finish(ObservationStatus::kNoPalletInView, "no assignment of the " + std::to_string(cand.size()) +
-                                                          " block-sized segments fits the pallet's block widths and spacing");
+    return finish(ObservationStatus::kNoPalletInView,
+                  "no assignment of the " + std::to_string(cand.size()) +
+                      " block-sized segments fits the pallet's block widths and spacing");
   std::sort(assignments.begin(), assignments.end(),
             [](const Assignment& a, const Assignment& b) { return a.prescore > b.prescore; });
   // The plausible ones: within plausible_nats of the best (a block worth of samples
   // left unexplained costs hundreds of nats, so those drop out when the blocks fit).
   const double best_prescore = assignments.front().prescore;
-  assignments.erase(std::remove_if(assignments.begin(), assignments.end(),
-                                   [&](const Assignment& a) { return a.prescore < best_prescore - options_.plausible_nats; }),
-                    assignments.end());
+  assignments.erase(
+      std::remove_if(assignments.begin(), assignments.end(),
+                     [&](const Assignment& a) { return a.prescore < best_prescore - options_.plausible_nats; }),
+      assignments.end());
   if (static_cast<int>(assignments.size()) > options_.max_hypotheses) assignments.resize(options_.max_hypotheses);
 
   // 8. A fit per hypothesis.
@@ -447,8 +454,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     return out;
   };
   auto side_edges = [](const std::vector<EdgeFeature>& edges, int block, int side) {
-    return static_cast<int>(
-        std::count_if(edges.begin(), edges.end(), [&](const EdgeFeature& e) { return e.block == block && e.side == side; }));
+    return static_cast<int>(std::count_if(edges.begin(), edges.end(),
+                                          [&](const EdgeFeature& e) { return e.block == block && e.side == side; }));
   };
   auto log_likelihood = [&](const Candidate& c) {
     double ll = -c.fit.cost + c.fit.samples_used * log_sample + c.fit.edges_used * log_edge + c.geometry;
@@ -594,8 +601,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         for (int side = 0; side < 2; ++side) {
           const double p0 = edge_u_pred(start, {0.0, j, side, EdgeKind::kBevelOuter}, {}, EdgeKind::kBevelOuter);
           if (!std::isfinite(p0)) continue;
-          found.push_back(FindEdges(bgr, static_cast<int>(std::floor(p0 - reach)), static_cast<int>(std::ceil(p0 + reach)),
-                                    uv_c->y(), camera_.OpticalDepth(centre), options_, cp.focal_px));
+          found.push_back(FindEdges(bgr, static_cast<int>(std::floor(p0 - reach)),
+                                    static_cast<int>(std::ceil(p0 + reach)), uv_c->y(), camera_.OpticalDepth(centre),
+                                    options_, cp.focal_px));
           sides.push_back({j, side});
         }
       }
@@ -624,7 +632,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     c.edges = associate_edges(a.segment_of_block, start_shifted, c.fit.block_widths_m, 2.0 * options_.edge_gate_px);
     run_fit(c, start_shifted);
     if (c.fit.status == FrontFitStatus::kOk) {
-      std::vector<EdgeFeature> again = associate_edges(a.segment_of_block, c.fit.X_VP, c.fit.block_widths_m, options_.edge_gate_px);
+      std::vector<EdgeFeature> again =
+          associate_edges(a.segment_of_block, c.fit.X_VP, c.fit.block_widths_m, options_.edge_gate_px);
       if (again.size() >= 2) {
         c.edges = std::move(again);
         run_fit(c, c.fit.X_VP);
@@ -661,7 +670,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const EdgeFeature& e = base.edges[k];
         if (tried[k] || side_edges(base.edges, e.block, e.side) != 1) continue;
         const EdgeKind other = e.kind == EdgeKind::kFlatEnd ? EdgeKind::kBevelOuter : EdgeKind::kFlatEnd;
-        const double r = (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, e.kind)) / noise_.edge_sigma_px;
+        const double r =
+            (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, e.kind)) / noise_.edge_sigma_px;
         const double ra =
             (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, other)) / noise_.edge_sigma_px;
         const double approx = base.hypothesis.log_likelihood - 0.5 * (ra * ra - r * r) + options_.log_missed_bevel;
@@ -689,9 +699,10 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       return a.hypothesis.log_likelihood > b.hypothesis.log_likelihood;
     });
     // The same reading reached along two paths is one hypothesis.
-    fitted.erase(std::unique(fitted.begin(), fitted.end(),
-                             [](const Candidate& a, const Candidate& b) { return a.hypothesis.label == b.hypothesis.label; }),
-                 fitted.end());
+    fitted.erase(
+        std::unique(fitted.begin(), fitted.end(),
+                    [](const Candidate& a, const Candidate& b) { return a.hypothesis.label == b.hypothesis.label; }),
+        fitted.end());
   }
 
   for (Candidate& c : fitted) {

@@ -1,12 +1,11 @@
 #include "palletdock/perception/stripe.h"
 
 #include <Eigen/Cholesky>
-#include <opencv2/imgproc.hpp>
-#include <opencv2/ximgproc/radon_transform.hpp>
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/ximgproc/radon_transform.hpp>
 
 namespace palletdock::perception {
 namespace {
@@ -16,7 +15,8 @@ constexpr double kPi = 3.14159265358979323846;
 cv::Mat RedFilter(const cv::Mat& bgr, double k, const cv::Rect& roi) {
   if (bgr.type() != CV_8UC3)
     throw ValidationError("frame", "must be CV_8UC3 BGR (type " + std::to_string(bgr.type()) + ")");
-  if (!std::isfinite(k) || k <= 0.0) throw ValidationError("red_gain", "must be finite and > 0 (" + std::to_string(k) + ")");
+  if (!std::isfinite(k) || k <= 0.0)
+    throw ValidationError("red_gain", "must be finite and > 0 (" + std::to_string(k) + ")");
   if ((roi & cv::Rect(0, 0, bgr.cols, bgr.rows)) != roi)
     throw ValidationError("roi", "leaves the frame (" + std::to_string(roi.x) + "," + std::to_string(roi.y) + " " +
                                      std::to_string(roi.width) + "x" + std::to_string(roi.height) + ")");
@@ -86,11 +86,14 @@ double StripeLine::RowAt(double u) const {
 void RadonOptions::Validate(const std::string& name) const {
   if (!(angle_min_rad < angle_max_rad) || angle_min_rad < -0.5 * kPi || angle_max_rad > 0.5 * kPi)
     throw ValidationError(name + ".angle_min_rad", "the band must satisfy -pi/2 <= min < max <= pi/2 (" +
-                                                       std::to_string(angle_min_rad) + ", " + std::to_string(angle_max_rad) + ")");
+                                                       std::to_string(angle_min_rad) + ", " +
+                                                       std::to_string(angle_max_rad) + ")");
   if (!(angle_step_rad > 0.0) || (angle_max_rad - angle_min_rad) / angle_step_rad > 10000)
-    throw ValidationError(name + ".angle_step_rad", "must be > 0 and give <= 10000 angles (" + std::to_string(angle_step_rad) + ")");
+    throw ValidationError(name + ".angle_step_rad",
+                          "must be > 0 and give <= 10000 angles (" + std::to_string(angle_step_rad) + ")");
   if (!(threshold_fraction >= 0.0 && threshold_fraction < 1.0))
-    throw ValidationError(name + ".threshold_fraction", "must be in [0, 1) (" + std::to_string(threshold_fraction) + ")");
+    throw ValidationError(name + ".threshold_fraction",
+                          "must be in [0, 1) (" + std::to_string(threshold_fraction) + ")");
   if (min_value < 0 || min_value > 254)
     throw ValidationError(name + ".min_value", "must be in 0..254 (" + std::to_string(min_value) + ")");
 }
@@ -222,9 +225,12 @@ StripeLine RadonLineOpenCV(const cv::Mat& filtered, const RadonOptions& options)
 
 const char* ToString(PeakEstimator e) {
   switch (e) {
-    case PeakEstimator::kCentreOfGravity: return "centre_of_gravity";
-    case PeakEstimator::kGaussian3: return "gaussian_3_point";
-    case PeakEstimator::kBlaisRioux: return "blais_rioux";
+    case PeakEstimator::kCentreOfGravity:
+      return "centre_of_gravity";
+    case PeakEstimator::kGaussian3:
+      return "gaussian_3_point";
+    case PeakEstimator::kBlaisRioux:
+      return "blais_rioux";
   }
   return "unknown";
 }
@@ -238,7 +244,8 @@ double PeakOffset(const float* f, int size, int i0, PeakEstimator estimator) {
       // Over the pixels above half the peak, contiguous with it (at most +-3).
       const double half = 0.5 * at(i0);
       double sw = 0.0, swx = 0.0;
-      for (int i = i0; i >= std::max(0, i0 - 3) && at(i) > half; --i) sw += at(i) - half, swx += (at(i) - half) * (i - i0);
+      for (int i = i0; i >= std::max(0, i0 - 3) && at(i) > half; --i)
+        sw += at(i) - half, swx += (at(i) - half) * (i - i0);
       for (int i = i0 + 1; i <= std::min(size - 1, i0 + 3) && at(i) > half; ++i)
         sw += at(i) - half, swx += (at(i) - half) * (i - i0);
       return sw > 0.0 ? swx / sw : nan;
@@ -274,7 +281,8 @@ void PeakOptions::Validate(const std::string& name) const {
   if (half_window_px < 1 || half_window_px > 50)
     throw ValidationError(name + ".half_window_px", "must be in 1..50 (" + std::to_string(half_window_px) + ")");
   if (!(relative_amplitude >= 0.0 && relative_amplitude < 1.0))
-    throw ValidationError(name + ".relative_amplitude", "must be in [0, 1) (" + std::to_string(relative_amplitude) + ")");
+    throw ValidationError(name + ".relative_amplitude",
+                          "must be in [0, 1) (" + std::to_string(relative_amplitude) + ")");
   if (!std::isfinite(min_amplitude) || min_amplitude < 0.0)
     throw ValidationError(name + ".min_amplitude", "must be >= 0 (" + std::to_string(min_amplitude) + ")");
 }
@@ -292,52 +300,53 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
   const float k = static_cast<float>(options.red_gain);
   peaks.reserve(roi.col_max - roi.col_min + 1);
   for (int u = roi.col_min; u <= roi.col_max; ++u) {
-   StripePeak best_peak;
-   bool have = false;
-   for (const StripeLine& line : lines) {
-    if (!line.found) continue;
-    const double vl = line.RowAt(u);
-    if (!std::isfinite(vl)) continue;
-    const int lo = std::max(roi.row_min, static_cast<int>(std::floor(vl)) - hw);
-    const int hi = std::min(roi.row_max, static_cast<int>(std::ceil(vl)) + hw);
-    if (hi < lo) continue;
-    // The profile over [lo - 2, hi + 2] (inside the frame) for the estimators' neighbours.
-    const int a = std::max(0, lo - 2), b = std::min(bgr.rows - 1, hi + 2);
-    const int n = b - a + 1;
-    if (n > max_size) continue;
-    for (int v = a; v <= b; ++v) {
-      const std::uint8_t* p = bgr.ptr<std::uint8_t>(v) + 3 * u;
-      prof[v - a] = k * p[2] - p[0] - p[1];
-      red[v - a] = p[2];
+    StripePeak best_peak;
+    bool have = false;
+    for (const StripeLine& line : lines) {
+      if (!line.found) continue;
+      const double vl = line.RowAt(u);
+      if (!std::isfinite(vl)) continue;
+      const int lo = std::max(roi.row_min, static_cast<int>(std::floor(vl)) - hw);
+      const int hi = std::min(roi.row_max, static_cast<int>(std::ceil(vl)) + hw);
+      if (hi < lo) continue;
+      // The profile over [lo - 2, hi + 2] (inside the frame) for the estimators' neighbours.
+      const int a = std::max(0, lo - 2), b = std::min(bgr.rows - 1, hi + 2);
+      const int n = b - a + 1;
+      if (n > max_size) continue;
+      for (int v = a; v <= b; ++v) {
+        const std::uint8_t* p = bgr.ptr<std::uint8_t>(v) + 3 * u;
+        prof[v - a] = k * p[2] - p[0] - p[1];
+        red[v - a] = p[2];
+      }
+      int i0 = lo - a;
+      for (int i = lo - a; i <= hi - a; ++i)
+        if (prof[i] > prof[i0]) i0 = i;
+      if (prof[i0] < options.min_amplitude) continue;
+      int clipped = 0;
+      for (int i = std::max(0, i0 - 3); i <= std::min(n - 1, i0 + 3); ++i) clipped += red[i] == 255;
+      const bool saturated = clipped >= 2;
+      // A clipped profile keeps its symmetric flanks: the Blais-Rioux zero crossing (over
+      // +-2 px) still finds its centre; the plateau's centre only when that fails.
+      double off =
+          saturated ? PeakOffset(prof, n, i0, PeakEstimator::kBlaisRioux) : std::numeric_limits<double>::quiet_NaN();
+      if (saturated && std::isfinite(off)) {
+      } else if (saturated) {
+        // The plateau's centre: centre of gravity of the clipped run (the profile is symmetric).
+        int l = i0, r = i0;
+        while (l > 0 && red[l - 1] == 255) --l;
+        while (r < n - 1 && red[r + 1] == 255) ++r;
+        double sw = 0.0, swx = 0.0;
+        for (int i = l; i <= r; ++i) sw += prof[i], swx += prof[i] * i;
+        off = (sw > 0.0 ? swx / sw : 0.5 * (l + r)) - i0;
+      } else {
+        off = PeakOffset(prof, n, i0, options.estimator);
+      }
+      if (!std::isfinite(off)) continue;
+      if (!have || prof[i0] > best_peak.amplitude)
+        best_peak = {static_cast<double>(u), a + i0 + off, prof[i0], saturated};
+      have = true;
     }
-    int i0 = lo - a;
-    for (int i = lo - a; i <= hi - a; ++i)
-      if (prof[i] > prof[i0]) i0 = i;
-    if (prof[i0] < options.min_amplitude) continue;
-    int clipped = 0;
-    for (int i = std::max(0, i0 - 3); i <= std::min(n - 1, i0 + 3); ++i) clipped += red[i] == 255;
-    const bool saturated = clipped >= 2;
-    // A clipped profile keeps its symmetric flanks: the Blais-Rioux zero crossing (over
-    // +-2 px) still finds its centre; the plateau's centre only when that fails.
-    double off = saturated ? PeakOffset(prof, n, i0, PeakEstimator::kBlaisRioux)
-                           : std::numeric_limits<double>::quiet_NaN();
-    if (saturated && std::isfinite(off)) {
-    } else if (saturated) {
-      // The plateau's centre: centre of gravity of the clipped run (the profile is symmetric).
-      int l = i0, r = i0;
-      while (l > 0 && red[l - 1] == 255) --l;
-      while (r < n - 1 && red[r + 1] == 255) ++r;
-      double sw = 0.0, swx = 0.0;
-      for (int i = l; i <= r; ++i) sw += prof[i], swx += prof[i] * i;
-      off = (sw > 0.0 ? swx / sw : 0.5 * (l + r)) - i0;
-    } else {
-      off = PeakOffset(prof, n, i0, options.estimator);
-    }
-    if (!std::isfinite(off)) continue;
-    if (!have || prof[i0] > best_peak.amplitude) best_peak = {static_cast<double>(u), a + i0 + off, prof[i0], saturated};
-    have = true;
-   }
-   if (have) peaks.push_back(best_peak);
+    if (have) peaks.push_back(best_peak);
   }
   // Drop the columns whose peak is weak against the stripe's typical one (noise where
   // the laser hits nothing).

@@ -71,15 +71,16 @@ TEST_P(RenderedPose, FindsTheTrueAssociationAndAPoseConsistentWithItsCovariance)
   for (int j = 0; j < 3; ++j) EXPECT_GE(h.segment_of_block[j], 0) << "block " << j << " in view but unassigned";
   // Rendered noise is a little above the model's row_sigma_px (speckle), so allow the
   // chi-square 0.999 quantile scaled by (1.25)^2.
-  EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25) << h.label << " x " << h.X_VP.x << " y " << h.X_VP.y << " theta "
-                                               << h.X_VP.theta;
+  EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25)
+      << h.label << " x " << h.X_VP.x << " y " << h.X_VP.y << " theta " << h.X_VP.theta;
   EXPECT_FALSE(o.points.empty());
   EXPECT_GT(o.processing_time_s, 0.0);
 }
 
 INSTANTIATE_TEST_SUITE_P(WorkingRange, RenderedPose,
-                         ::testing::Values(Pose2{1.2, 0.03, 5 * kDeg}, Pose2{2.0, 0.0, 0.0}, Pose2{2.5, -0.1, -12 * kDeg},
-                                           Pose2{3.0, -0.1, 20 * kDeg}, Pose2{4.0, 0.1, -15 * kDeg}));
+                         ::testing::Values(Pose2{1.2, 0.03, 5 * kDeg}, Pose2{2.0, 0.0, 0.0},
+                                           Pose2{2.5, -0.1, -12 * kDeg}, Pose2{3.0, -0.1, 20 * kDeg},
+                                           Pose2{4.0, 0.1, -15 * kDeg}));
 
 TEST(RenderedFrames, PriorRoiGivesTheSamePoseAsTheFullBand) {
   Rig rig(Default());

@@ -66,8 +66,8 @@ struct FrontFitResult {
   Pose2 X_VP{};
   Eigen::Matrix3d covariance{Eigen::Matrix3d::Zero()};  ///< of (x_m, y_m, theta_rad)
   std::vector<double> block_widths_m{};                 ///< fitted (or given) widths
-  double cost{0.0};            ///< 0.5 sum rho(r^2), whitened, at the solution
-  double chi2_samples{0.0};    ///< sum of squared whitened stripe residuals (unrobustified)
+  double cost{0.0};                                     ///< 0.5 sum rho(r^2), whitened, at the solution
+  double chi2_samples{0.0};                             ///< sum of squared whitened stripe residuals (unrobustified)
   double chi2_edges{0.0};
   int samples_used{0};
   int edges_used{0};

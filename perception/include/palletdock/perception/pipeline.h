@@ -7,9 +7,9 @@
 /// Steps: colour filter and ROI, Radon line, per-column sub-pixel peaks (stripe.h);
 /// triangulation with covariance R_i and a weighted regression of the front line;
 /// segments at range jumps, gaps, bends and stripe brightness jumps; vertical edges
-/// of the intensity (green + blue) image where the hypothesis predicts a block's sides; association hypotheses (every order-preserving
-/// assignment of candidate segments to the blocks, hidden blocks allowed, plus missed
-/// bevels); a fit per hypothesis; the hypotheses ranked by log-likelihood.
+/// of the intensity (green + blue) image where the hypothesis predicts a block's sides; association hypotheses (every
+/// order-preserving assignment of candidate segments to the blocks, hidden blocks allowed, plus missed bevels); a fit
+/// per hypothesis; the hypotheses ranked by log-likelihood.
 ///
 /// Log-likelihood of a hypothesis (the same data under every hypothesis, so they compare):
 ///   sum over fitted samples and edges of log N(r; 0, sigma)   (robustified: -rho(r^2)/2)
@@ -22,11 +22,10 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <opencv2/core.hpp>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <opencv2/core.hpp>
 
 #include "palletdock/model/camera.h"
 #include "palletdock/model/gaussian.h"
@@ -42,9 +41,9 @@ namespace palletdock::perception {
 /// per-point covariances: the front's distance and orientation (BRIEF step 4).
 struct FrontLine {
   bool valid{false};
-  double distance_m{0.0};  ///< a: x at y = 0
-  double slope{0.0};       ///< b = dx/dy
-  double theta_rad{0.0};   ///< the front's orientation as the pallet's theta: -atan(b)
+  double distance_m{0.0};                               ///< a: x at y = 0
+  double slope{0.0};                                    ///< b = dx/dy
+  double theta_rad{0.0};                                ///< the front's orientation as the pallet's theta: -atan(b)
   Eigen::Matrix2d covariance{Eigen::Matrix2d::Zero()};  ///< of (a, b)
 };
 FrontLine FitFrontLine(const std::vector<Eigen::Vector2d>& points_V, const std::vector<Eigen::Matrix2d>& covariances);
@@ -62,8 +61,8 @@ struct Segment {
   int last{0};   ///< and its last
   double u_left_px{0.0};
   double u_right_px{0.0};
-  double width_m{0.0};  ///< distance between its end points
-  double depth_m{0.0};  ///< mean forward distance (vehicle x)
+  double width_m{0.0};    ///< distance between its end points
+  double depth_m{0.0};    ///< mean forward distance (vehicle x)
   bool candidate{false};  ///< of a block's size
   int Samples() const { return last - first + 1; }
 };
@@ -73,27 +72,27 @@ struct PerceptionOptions {
   RadonOptions radon{};
   PeakOptions peaks{};
   double roi_n_sigma{3.0};
-  int min_points{10};                ///< fewer stripe samples: too_few_points
-  int max_lines{3};                  ///< Radon lines searched for the stripe (surfaces at several ranges)
-  double range_jump_m{0.03};         ///< a jump of forward distance between neighbours splits a segment
-  double amplitude_jump{3.0};        ///< a stripe brightness ratio between neighbours splitting a segment (side faces)
-  double bend_chi2{50.0};            ///< a run is split where two lines fit better by this (in range variances)
-  double bend_min_rad{0.35};         ///< and differ in direction by more than this (bevels 45 deg, sides 90 deg)
-  int max_column_gap{2};             ///< missing columns tolerated inside a segment
-  double min_segment_m{0.03};        ///< shorter segments cannot be a block's face
+  int min_points{10};          ///< fewer stripe samples: too_few_points
+  int max_lines{3};            ///< Radon lines searched for the stripe (surfaces at several ranges)
+  double range_jump_m{0.03};   ///< a jump of forward distance between neighbours splits a segment
+  double amplitude_jump{3.0};  ///< a stripe brightness ratio between neighbours splitting a segment (side faces)
+  double bend_chi2{50.0};      ///< a run is split where two lines fit better by this (in range variances)
+  double bend_min_rad{0.35};   ///< and differ in direction by more than this (bevels 45 deg, sides 90 deg)
+  int max_column_gap{2};       ///< missing columns tolerated inside a segment
+  double min_segment_m{0.03};  ///< shorter segments cannot be a block's face
   double max_segment_m{0.25};
-  double edge_min_strength{60.0};    ///< of the summed gradient (DN x rows)
-  double width_sigma_m{0.012};       ///< a segment's width about its block's width
-  double spacing_sigma_m{0.015};     ///< a segment midpoint's distance to another about theirs
-  double coplanar_sigma_m{0.04};     ///< a segment midpoint's offset from its neighbour's front line
+  double edge_min_strength{60.0};  ///< of the summed gradient (DN x rows)
+  double width_sigma_m{0.012};     ///< a segment's width about its block's width
+  double spacing_sigma_m{0.015};   ///< a segment midpoint's distance to another about theirs
+  double coplanar_sigma_m{0.04};   ///< a segment midpoint's offset from its neighbour's front line
   double gate_sigmas{4.0};
-  double log_hidden{-4.6};           ///< log P(a block in view is hidden)
-  double log_missed_bevel{-0.7};     ///< log P(a bevel's outer edge is not found) (a dark bevel often is not)
-  double log_missing_edge{-2.0};     ///< log P(no image edge at an assigned block's side)
-  double edge_gate_px{1.5};          ///< an image edge is associated within this of its prediction
-  int max_hypotheses{6};             ///< fitted association hypotheses (before bevel variants)
-  double plausible_nats{30.0};       ///< hypotheses further below the best are not fitted
-  double ambiguity_nats{2.3};        ///< best less than this above the second: ambiguous
+  double log_hidden{-4.6};        ///< log P(a block in view is hidden)
+  double log_missed_bevel{-0.7};  ///< log P(a bevel's outer edge is not found) (a dark bevel often is not)
+  double log_missing_edge{-2.0};  ///< log P(no image edge at an assigned block's side)
+  double edge_gate_px{1.5};       ///< an image edge is associated within this of its prediction
+  int max_hypotheses{6};          ///< fitted association hypotheses (before bevel variants)
+  double plausible_nats{30.0};    ///< hypotheses further below the best are not fitted
+  double ambiguity_nats{2.3};     ///< best less than this above the second: ambiguous
   FrontFitOptions fit{};
 
   /// @throws ValidationError naming the field.

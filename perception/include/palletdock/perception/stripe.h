@@ -104,9 +104,9 @@ struct StripePeak {
 };
 
 struct PeakOptions {
-  double red_gain{2.0};         ///< k of the colour filter
-  int half_window_px{6};        ///< search +- this many rows about the Radon line
-  double min_amplitude{12.0};   ///< of the filtered value at the peak
+  double red_gain{2.0};        ///< k of the colour filter
+  int half_window_px{6};       ///< search +- this many rows about the Radon line
+  double min_amplitude{12.0};  ///< of the filtered value at the peak
   /// Peaks below this fraction of the 90th percentile of the columns' peaks are dropped.
   double relative_amplitude{0.3};
   PeakEstimator estimator{PeakEstimator::kBlaisRioux};  /// chosen by measured error (docs/perception.md)
