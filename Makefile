@@ -15,7 +15,7 @@ build: configure
 	cmake --build $(BUILD) -j $(JOBS)
 
 demo: build
-	$(BUILD)/bin/palletdock model-table --scenario scenarios/default.json
+	$(BUILD)/bin/palletdock demo --scenario scenarios/default.json --seed 1 --out out/demo
 
 test: build
 	ctest --test-dir $(BUILD) --output-on-failure -j $(JOBS)

@@ -20,10 +20,8 @@ struct Options {
   std::string policy{"optimised"};
 };
 
-void Annotate(const perception::Perception& perc, const Belief& belief_before, cv::Mat* img) {
+void Annotate(const perception::Perception& perc, const std::optional<Gaussian3>& prior, cv::Mat* img) {
   perception::PerceptionDetails det;
-  const std::optional<Gaussian3> prior =
-      belief_before.mixture.components.empty() ? std::optional<Gaussian3>{} : std::optional<Gaussian3>{belief_before.roi};
   const Observation obs = perc.Process(*img, prior, &det);
   if (!det.roi.Empty()) cv::rectangle(*img, det.roi.Rect(), cv::Scalar(255, 255, 0), 1);
   for (const auto& p : det.peaks) cv::circle(*img, {int(std::lround(p.u_px)), int(std::lround(p.v_px))}, 0, cv::Scalar(0, 255, 255), -1);
@@ -79,16 +77,14 @@ int Run(const Options& o) {
   cv::imwrite(o.out + "/docking.png", mission::DrawTopView(sc, r));
   const perception::Perception perc(sc.camera, sc.pallet, sc.sensor_noise);
   int n = 0;
-  Belief before;
   for (const auto& s : r.steps) {
-    for (const cv::Mat& im : s.images) {
-      cv::Mat copy = im.clone();
-      Annotate(perc, before, &copy);
+    for (std::size_t i = 0; i < s.images.size(); ++i) {
+      cv::Mat copy = s.images[i].clone();
+      Annotate(perc, s.priors[i], &copy);
       char name[64];
       std::snprintf(name, sizeof name, "/frame_%02d.png", n++);
       cv::imwrite(o.out + name, copy);
     }
-    before = s.belief;
   }
   std::printf("wrote %s/docking.png and %d frames\n", o.out.c_str(), n);
   return r.Success() ? 0 : 2;

@@ -71,6 +71,7 @@ MissionResult RunMission(const Scenario& sc, std::uint64_t seed, const MissionOp
       const std::optional<Gaussian3> prior =
           b.mixture.components.empty() ? std::optional<Gaussian3>{} : std::optional<Gaussian3>{b.roi};
       Observation obs = perception.Process(f.image, prior);
+      rec.priors.push_back(prior);
       obs.sequence = ++frame_seq;
       obs.time_s = t;
       estimator.Update(obs);

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -52,6 +53,9 @@ struct StepRecord {
   planner::Plan plan{};
   sim::DriveResult drive{};      ///< the motion commanded after the plan (if any)
   std::vector<cv::Mat> images{};  ///< when keep_frames
+  /// The region-of-interest prior perception got with each frame (none before the
+  /// estimator holds a belief).
+  std::vector<std::optional<Gaussian3>> priors{};
 };
 
 struct MissionResult {
