@@ -24,7 +24,8 @@ void BM_PlanCold(benchmark::State& state) {
     benchmark::DoNotOptimize(policy->MakePlan(b));
   }
 }
-BENCHMARK(BM_PlanCold)->Unit(benchmark::kMillisecond)->Repetitions(5)->ReportAggregatesOnly(true);
+// A fixed iteration count: each plan takes milliseconds to a few hundred.
+BENCHMARK(BM_PlanCold)->Unit(benchmark::kMillisecond)->Iterations(10)->Repetitions(3)->ReportAggregatesOnly(true);
 
 void BM_ReplanWarm(benchmark::State& state) {
   const WorldModel w(LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/default.json"));
@@ -43,7 +44,8 @@ void BM_ReplanWarm(benchmark::State& state) {
   }
   (void)keep;
 }
-BENCHMARK(BM_ReplanWarm)->Unit(benchmark::kMillisecond)->Repetitions(5)->ReportAggregatesOnly(true);
+// The untimed cold plan that restores the warm start dominates the run time.
+BENCHMARK(BM_ReplanWarm)->Unit(benchmark::kMillisecond)->Iterations(10)->Repetitions(3)->ReportAggregatesOnly(true);
 
 }  // namespace
 }  // namespace palletdock::planner

@@ -16,12 +16,6 @@ namespace palletdock::estimator {
 
 namespace {
 
-std::string Num(double v) {
-  std::ostringstream os;
-  os.precision(9);
-  os << v;
-  return os.str();
-}
 
 // Regularised lower incomplete gamma P(a, x), a > 0, x >= 0 (Numerical Recipes 6.2).
 double RegularisedGammaP(double a, double x) {
@@ -77,14 +71,14 @@ double Nees(const Eigen::Vector3d& truth, const Gaussian3& g) {
 }  // namespace
 
 double ChiSquareCdf(double x, double dof) {
-  if (!(dof > 0.0) || !std::isfinite(dof)) throw ValidationError("dof", "must be finite and > 0 (" + Num(dof) + ")");
+  if (!(dof > 0.0) || !std::isfinite(dof)) throw ValidationError("dof", "must be finite and > 0 (" + FormatNumber(dof) + ")");
   if (std::isnan(x)) throw ValidationError("x", "not a number");
   if (x == std::numeric_limits<double>::infinity()) return 1.0;
   return RegularisedGammaP(0.5 * dof, 0.5 * x);
 }
 
 double NormalQuantile(double p) {
-  if (!(p > 0.0 && p < 1.0)) throw ValidationError("p", "must be in (0, 1) (" + Num(p) + ")");
+  if (!(p > 0.0 && p < 1.0)) throw ValidationError("p", "must be in (0, 1) (" + FormatNumber(p) + ")");
   static const double a[] = {-3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02,
                              1.383577518672690e+02,  -3.066479806614716e+01, 2.506628277459239e+00};
   static const double b[] = {-5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02,
@@ -112,7 +106,7 @@ double NormalQuantile(double p) {
 }
 
 double ChiSquareQuantileWilsonHilferty(double p, double dof) {
-  if (!(dof > 0.0) || !std::isfinite(dof)) throw ValidationError("dof", "must be finite and > 0 (" + Num(dof) + ")");
+  if (!(dof > 0.0) || !std::isfinite(dof)) throw ValidationError("dof", "must be finite and > 0 (" + FormatNumber(dof) + ")");
   const double z = NormalQuantile(p);
   const double s = 2.0 / (9.0 * dof);
   const double t = 1.0 - s + z * std::sqrt(s);
@@ -120,8 +114,8 @@ double ChiSquareQuantileWilsonHilferty(double p, double dof) {
 }
 
 double ChiSquareQuantile(double p, double dof) {
-  if (!(p > 0.0 && p < 1.0)) throw ValidationError("p", "must be in (0, 1) (" + Num(p) + ")");
-  if (!(dof > 0.0) || !std::isfinite(dof)) throw ValidationError("dof", "must be finite and > 0 (" + Num(dof) + ")");
+  if (!(p > 0.0 && p < 1.0)) throw ValidationError("p", "must be in (0, 1) (" + FormatNumber(p) + ")");
+  if (!(dof > 0.0) || !std::isfinite(dof)) throw ValidationError("dof", "must be finite and > 0 (" + FormatNumber(dof) + ")");
   // Bracket [lo, hi] with CDF(lo) <= p <= CDF(hi), then Newton steps kept inside it.
   double lo = 0.0, hi = std::max(dof, 1.0);
   while (ChiSquareCdf(hi, dof) < p) lo = hi, hi *= 2.0;
@@ -142,7 +136,7 @@ double ChiSquareQuantile(double p, double dof) {
 
 std::array<double, 2> MeanChiSquareBand(double probability, double dof, int samples) {
   if (!(probability > 0.0 && probability < 1.0))
-    throw ValidationError("probability", "must be in (0, 1) (" + Num(probability) + ")");
+    throw ValidationError("probability", "must be in (0, 1) (" + FormatNumber(probability) + ")");
   if (samples < 1) throw ValidationError("samples", "must be >= 1 (" + std::to_string(samples) + ")");
   const double n = samples;
   return {ChiSquareQuantile(0.5 * (1.0 - probability), n * dof) / n,
@@ -153,12 +147,12 @@ ModelObservationSource::ModelObservationSource(const MeasurementModel& model, co
     : model_(model), options_(options) {
   if (!(options_.decoy_probability >= 0.0 && options_.decoy_probability <= 1.0))
     throw ValidationError("model_source.decoy_probability",
-                          "must be in [0, 1] (" + Num(options_.decoy_probability) + ")");
+                          "must be in [0, 1] (" + FormatNumber(options_.decoy_probability) + ")");
   if (!std::isfinite(options_.decoy_shift_m))
-    throw ValidationError("model_source.decoy_shift_m", "not finite (" + Num(options_.decoy_shift_m) + ")");
+    throw ValidationError("model_source.decoy_shift_m", "not finite (" + FormatNumber(options_.decoy_shift_m) + ")");
   if (!std::isfinite(options_.decoy_log_likelihood_gap))
     throw ValidationError("model_source.decoy_log_likelihood_gap",
-                          "not finite (" + Num(options_.decoy_log_likelihood_gap) + ")");
+                          "not finite (" + FormatNumber(options_.decoy_log_likelihood_gap) + ")");
 }
 
 void ModelObservationSource::BeginTrial(int /*trial*/, std::mt19937_64& rng) {
@@ -207,11 +201,11 @@ void ConsistencyOptions::Validate() const {
   if (trials < 1) fail("trials", "must be >= 1 (" + std::to_string(trials) + ")");
   if (steps < 1) fail("steps", "must be >= 1 (" + std::to_string(steps) + ")");
   if (frames_per_step < 1) fail("frames_per_step", "must be >= 1 (" + std::to_string(frames_per_step) + ")");
-  if (!std::isfinite(final_distance_m)) fail("final_distance_m", "not finite (" + Num(final_distance_m) + ")");
+  if (!std::isfinite(final_distance_m)) fail("final_distance_m", "not finite (" + FormatNumber(final_distance_m) + ")");
   if (!(std::isfinite(frame_period_s) && frame_period_s >= 0.0))
-    fail("frame_period_s", "must be finite and >= 0 (" + Num(frame_period_s) + ")");
+    fail("frame_period_s", "must be finite and >= 0 (" + FormatNumber(frame_period_s) + ")");
   if (!(band_probability > 0.0 && band_probability < 1.0))
-    fail("band_probability", "must be in (0, 1) (" + Num(band_probability) + ")");
+    fail("band_probability", "must be in (0, 1) (" + FormatNumber(band_probability) + ")");
 }
 
 ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOptions& estimator_options,

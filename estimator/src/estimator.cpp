@@ -17,34 +17,9 @@ namespace palletdock::estimator {
 
 namespace {
 
-std::string Num(double v) {
-  std::ostringstream os;
-  os.precision(9);
-  os << v;
-  return os.str();
-}
-
-// Finite, symmetric (relative 1e-9), eigenvalues >= -1e-12 * scale.
-void ValidatePsd(const Eigen::Matrix3d& c, const std::string& field) {
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j)
-      if (!std::isfinite(c(i, j)))
-        throw ValidationError(field + "[" + std::to_string(i) + "][" + std::to_string(j) + "]",
-                              "not finite (" + Num(c(i, j)) + ")");
-  const double scale = c.cwiseAbs().maxCoeff();
-  for (int i = 0; i < 3; ++i)
-    for (int j = i + 1; j < 3; ++j)
-      if (std::abs(c(i, j) - c(j, i)) > 1e-9 * scale)
-        throw ValidationError(field, "not symmetric: [" + std::to_string(i) + "][" + std::to_string(j) + "]=" +
-                                         Num(c(i, j)) + " but [" + std::to_string(j) + "][" + std::to_string(i) +
-                                         "]=" + Num(c(j, i)));
-  const double min_ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(c).eigenvalues()(0);
-  if (min_ev < -1e-12 * scale)
-    throw ValidationError(field, "not positive semi-definite (smallest eigenvalue " + Num(min_ev) + ")");
-}
 
 void ValidateFinite(double v, const std::string& field) {
-  if (!std::isfinite(v)) throw ValidationError(field, "not finite (" + Num(v) + ")");
+  if (!std::isfinite(v)) throw ValidationError(field, "not finite (" + FormatNumber(v) + ")");
 }
 
 Eigen::Matrix3d Symmetric(const Eigen::Matrix3d& m) { return 0.5 * (m + m.transpose()); }
@@ -71,8 +46,8 @@ std::vector<double> HypothesisLogProbabilities(const Observation& o, bool use_li
 void ValidateObservation(const Observation& o, double belief_time_s) {
   ValidateFinite(o.time_s, "observation.time_s");
   if (o.time_s < belief_time_s)
-    throw ValidationError("observation.time_s", Num(o.time_s) + " is earlier than the belief's time " +
-                                                    Num(belief_time_s) + " (negative time step)");
+    throw ValidationError("observation.time_s", FormatNumber(o.time_s) + " is earlier than the belief's time " +
+                                                    FormatNumber(belief_time_s) + " (negative time step)");
   if (o.status == ObservationStatus::kOk && o.hypotheses.empty())
     throw ValidationError("observation.hypotheses", "empty although the status is ok");
   if (!o.HasPose()) return;
@@ -184,10 +159,10 @@ void Estimator::Predict(const Control& u, const Eigen::Matrix3d& Q_u, double dt_
   ValidateFinite(u.tx_m, "control.tx_m");
   ValidateFinite(u.ty_m, "control.ty_m");
   ValidateFinite(u.phi_rad, "control.phi_rad");
-  ValidatePsd(Q_u, "Q_u");
-  ValidatePsd(Q_w, "Q_w");
+  ValidateCovariance(Q_u, "Q_u", /*semidefinite_ok=*/true);
+  ValidateCovariance(Q_w, "Q_w", /*semidefinite_ok=*/true);
   ValidateFinite(dt_s, "dt_s");
-  if (dt_s < 0.0) throw ValidationError("dt_s", "negative time step (" + Num(dt_s) + ")");
+  if (dt_s < 0.0) throw ValidationError("dt_s", "negative time step (" + FormatNumber(dt_s) + ")");
 
   State next = state_;
   const Eigen::Matrix3d q_w = Q_w + Eigen::Matrix3d(options_.process_noise_per_s.asDiagonal()) * dt_s;
@@ -333,7 +308,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
   if (summary.gated == static_cast<int>(parents.size() * o.hypotheses.size())) {
     summary.outcome = UpdateSummary::Outcome::kAllGated;
     summary.message = "every hypothesis (" + std::to_string(o.hypotheses.size()) + ") gated out (smallest d2 " +
-                      Num(smallest_d2) + " > gate " + Num(gate_d2_) + ")";
+                      FormatNumber(smallest_d2) + " > gate " + FormatNumber(gate_d2_) + ")";
     Miss(summary.message, &next);
     state_ = std::move(next);
     return summary;

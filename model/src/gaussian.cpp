@@ -14,38 +14,41 @@ namespace palletdock {
 ValidationError::ValidationError(std::string field, const std::string& problem)
     : std::invalid_argument(field + ": " + problem), field_(std::move(field)) {}
 
-namespace {
-std::string Num(double v) {
+std::string FormatNumber(double v) {
   std::ostringstream os;
   os.precision(9);
   os << v;
   return os.str();
 }
-}  // namespace
 
-void ValidateCovariance(const Eigen::Matrix3d& c, const std::string& field) {
+void ValidateCovariance(const Eigen::Matrix3d& c, const std::string& field, bool semidefinite_ok) {
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
       if (!std::isfinite(c(i, j)))
         throw ValidationError(field + "[" + std::to_string(i) + "][" + std::to_string(j) + "]",
-                              "not finite (" + Num(c(i, j)) + ")");
+                              "not finite (" + FormatNumber(c(i, j)) + ")");
   const double scale = c.cwiseAbs().maxCoeff();
   for (int i = 0; i < 3; ++i)
     for (int j = i + 1; j < 3; ++j)
       if (std::abs(c(i, j) - c(j, i)) > 1e-9 * scale + 1e-300)
         throw ValidationError(field, "not symmetric: [" + std::to_string(i) + "][" + std::to_string(j) +
-                                         "]=" + Num(c(i, j)) + " but [" + std::to_string(j) + "][" +
-                                         std::to_string(i) + "]=" + Num(c(j, i)));
+                                         "]=" + FormatNumber(c(i, j)) + " but [" + std::to_string(j) + "][" +
+                                         std::to_string(i) + "]=" + FormatNumber(c(j, i)));
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(c);
   const double min_ev = es.eigenvalues()(0);
+  if (semidefinite_ok) {
+    if (min_ev < -1e-12 * scale)
+      throw ValidationError(field, "not positive semi-definite (smallest eigenvalue " + FormatNumber(min_ev) + ")");
+    return;
+  }
   if (!(min_ev > 0.0))
-    throw ValidationError(field, "not positive definite (smallest eigenvalue " + Num(min_ev) + ")");
+    throw ValidationError(field, "not positive definite (smallest eigenvalue " + FormatNumber(min_ev) + ")");
 }
 
 void Gaussian3::Validate(const std::string& name) const {
   for (int i = 0; i < 3; ++i)
     if (!std::isfinite(mean(i)))
-      throw ValidationError(name + ".mean[" + std::to_string(i) + "]", "not finite (" + Num(mean(i)) + ")");
+      throw ValidationError(name + ".mean[" + std::to_string(i) + "]", "not finite (" + FormatNumber(mean(i)) + ")");
   ValidateCovariance(covariance, name + ".covariance");
 }
 
@@ -70,12 +73,12 @@ void GaussianMixture::Validate(const std::string& name) const {
   for (std::size_t i = 0; i < components.size(); ++i) {
     const std::string c = name + ".components[" + std::to_string(i) + "]";
     const double w = components[i].weight;
-    if (!std::isfinite(w) || w < 0.0) throw ValidationError(c + ".weight", "must be finite and >= 0 (" + Num(w) + ")");
+    if (!std::isfinite(w) || w < 0.0) throw ValidationError(c + ".weight", "must be finite and >= 0 (" + FormatNumber(w) + ")");
     total += w;
     components[i].gaussian.Validate(c);
   }
   if (std::abs(total - 1.0) > 1e-6)
-    throw ValidationError(name + ".components[].weight", "weights sum to " + Num(total) + ", not 1");
+    throw ValidationError(name + ".components[].weight", "weights sum to " + FormatNumber(total) + ", not 1");
 }
 
 Gaussian3 GaussianMixture::MomentMatched() const {

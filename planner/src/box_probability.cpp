@@ -20,12 +20,6 @@ namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kTwoPi = 2.0 * std::numbers::pi;
 
-std::string Num(double v) {
-  std::ostringstream os;
-  os.precision(9);
-  os << v;
-  return os.str();
-}
 
 std::string Idx(const std::string& name, int i) { return name + "[" + std::to_string(i) + "]"; }
 
@@ -211,15 +205,15 @@ struct Standardized {
 Standardized Standardize(const Eigen::Vector3d& mean, const Eigen::Matrix3d& cov, const Eigen::Vector3d& lower,
                          const Eigen::Vector3d& upper) {
   for (int i = 0; i < 3; ++i) {
-    if (!std::isfinite(mean(i))) throw ValidationError(Idx("mean", i), "not finite (" + Num(mean(i)) + ")");
+    if (!std::isfinite(mean(i))) throw ValidationError(Idx("mean", i), "not finite (" + FormatNumber(mean(i)) + ")");
     if (std::isnan(lower(i))) throw ValidationError(Idx("lower", i), "is NaN");
     if (std::isnan(upper(i))) throw ValidationError(Idx("upper", i), "is NaN");
     if (lower(i) > upper(i))
-      throw ValidationError(Idx("lower", i), "greater than upper[" + std::to_string(i) + "] (" + Num(lower(i)) +
-                                                 " > " + Num(upper(i)) + ")");
+      throw ValidationError(Idx("lower", i), "greater than upper[" + std::to_string(i) + "] (" + FormatNumber(lower(i)) +
+                                                 " > " + FormatNumber(upper(i)) + ")");
     if (!(cov(i, i) > 0.0) || !std::isfinite(cov(i, i)))
       throw ValidationError("covariance[" + std::to_string(i) + "][" + std::to_string(i) + "]",
-                            "variance must be finite and > 0 (" + Num(cov(i, i)) + ")");
+                            "variance must be finite and > 0 (" + FormatNumber(cov(i, i)) + ")");
   }
   ValidateCovariance(cov, "covariance");
   Standardized s;
@@ -235,10 +229,10 @@ Standardized Standardize(const Eigen::Vector3d& mean, const Eigen::Matrix3d& cov
   corr << 1.0, s.r12, s.r13, s.r12, 1.0, s.r23, s.r13, s.r23, 1.0;
   const double min_ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(corr, Eigen::EigenvaluesOnly).eigenvalues()(0);
   if (!(min_ev >= kMinCorrelationEigenvalue))
-    throw ValidationError("covariance", "correlation matrix numerically singular (smallest eigenvalue " + Num(min_ev) +
-                                            " < " + Num(kMinCorrelationEigenvalue) +
-                                            "; correlations r12=" + Num(s.r12) + " r13=" + Num(s.r13) +
-                                            " r23=" + Num(s.r23) + ")");
+    throw ValidationError("covariance", "correlation matrix numerically singular (smallest eigenvalue " + FormatNumber(min_ev) +
+                                            " < " + FormatNumber(kMinCorrelationEigenvalue) +
+                                            "; correlations r12=" + FormatNumber(s.r12) + " r13=" + FormatNumber(s.r13) +
+                                            " r23=" + FormatNumber(s.r23) + ")");
   return s;
 }
 
@@ -385,9 +379,9 @@ double LogBoxFailure(const Eigen::Vector3d& mean, const Eigen::Matrix3d& covaria
 double MixtureFailure(const GaussianMixture& mixture, const Eigen::Vector3d& goal, const Eigen::Vector3d& half_width) {
   mixture.Validate("mixture");
   for (int i = 0; i < 3; ++i) {
-    if (!std::isfinite(goal(i))) throw ValidationError(Idx("goal", i), "not finite (" + Num(goal(i)) + ")");
+    if (!std::isfinite(goal(i))) throw ValidationError(Idx("goal", i), "not finite (" + FormatNumber(goal(i)) + ")");
     if (!std::isfinite(half_width(i)) || !(half_width(i) > 0.0))
-      throw ValidationError(Idx("half_width", i), "must be finite and > 0 (" + Num(half_width(i)) + ")");
+      throw ValidationError(Idx("half_width", i), "must be finite and > 0 (" + FormatNumber(half_width(i)) + ")");
   }
   double total_weight = 0.0;
   for (const auto& c : mixture.components) total_weight += c.weight;

@@ -15,22 +15,16 @@ namespace v1 = palletdock::v1;
 
 namespace {
 
-std::string Num(double v) {
-  std::ostringstream os;
-  os.precision(9);
-  os << v;
-  return os.str();
-}
 
 std::string Idx(const std::string& field, int i) { return field + "[" + std::to_string(i) + "]"; }
 
 void CheckFinite(double v, const std::string& field) {
-  if (!std::isfinite(v)) throw ValidationError(field, "not finite (" + Num(v) + ")");
+  if (!std::isfinite(v)) throw ValidationError(field, "not finite (" + FormatNumber(v) + ")");
 }
 
 void CheckNonNegative(double v, const std::string& field) {
   CheckFinite(v, field);
-  if (v < 0.0) throw ValidationError(field, "negative (" + Num(v) + ")");
+  if (v < 0.0) throw ValidationError(field, "negative (" + FormatNumber(v) + ")");
 }
 
 void CheckString(const std::string& s, const ValidationContext& c, const std::string& field) {
@@ -42,8 +36,8 @@ void CheckString(const std::string& s, const ValidationContext& c, const std::st
 void CheckTime(double t, const ValidationContext& c, const std::string& field) {
   CheckNonNegative(t, field);
   if (c.now_s && t > *c.now_s + c.limits.max_future_s)
-    throw ValidationError(field, Num(t) + " s is more than " + Num(c.limits.max_future_s) +
-                                     " s ahead of the receiver's clock (" + Num(*c.now_s) + " s)");
+    throw ValidationError(field, FormatNumber(t) + " s is more than " + FormatNumber(c.limits.max_future_s) +
+                                     " s ahead of the receiver's clock (" + FormatNumber(*c.now_s) + " s)");
 }
 
 void CheckCount(std::size_t n, std::size_t limit, const std::string& field) {
@@ -192,7 +186,7 @@ void ValidatePlanRequest(const v1::PlanRequest& m, const ValidationContext& c, c
   CheckString(o.policy(), c, f + ".options.policy");
   const double p = o.accepted_failure_probability();
   if (!std::isfinite(p) || p < 0.0 || p >= 1.0)
-    throw ValidationError(f + ".options.accepted_failure_probability", "not in [0, 1) (" + Num(p) + ")");
+    throw ValidationError(f + ".options.accepted_failure_probability", "not in [0, 1) (" + FormatNumber(p) + ")");
   if (o.max_postures() > c.limits.max_postures)
     throw ValidationError(f + ".options.max_postures", std::to_string(o.max_postures()) + " more than the limit " +
                                                            std::to_string(c.limits.max_postures));
@@ -204,9 +198,9 @@ void ValidatePlan(const v1::Plan& m, const ValidationContext& c, const std::stri
   for (int i = 0; i < m.postures_size(); ++i) CheckPosture(m.postures(i), c, Idx(f + ".postures", i));
   CheckEnum<v1::Decision>(m.decision(), v1::Decision_IsValid, f + ".decision");
   const double p = m.p_fail();
-  if (!std::isfinite(p) || p < 0.0 || p > 1.0) throw ValidationError(f + ".p_fail", "not in [0, 1] (" + Num(p) + ")");
+  if (!std::isfinite(p) || p < 0.0 || p > 1.0) throw ValidationError(f + ".p_fail", "not in [0, 1] (" + FormatNumber(p) + ")");
   if (std::isnan(m.log10_p_fail()) || m.log10_p_fail() > 0.0)
-    throw ValidationError(f + ".log10_p_fail", "not in [-inf, 0] (" + Num(m.log10_p_fail()) + ")");
+    throw ValidationError(f + ".log10_p_fail", "not in [-inf, 0] (" + FormatNumber(m.log10_p_fail()) + ")");
   CheckNonNegative(m.expected_time_s(), f + ".expected_time_s");
   CheckString(m.reason(), c, f + ".reason");
   CheckEnum<v1::ErrorCode>(m.error_code(), v1::ErrorCode_IsValid, f + ".error_code");

@@ -38,9 +38,13 @@ struct Gaussian3 {
   double LogDensity(const Eigen::Vector3d& x) const;
 };
 
-/// Checks a 3x3 covariance: finite, symmetric, positive definite.
+/// A number as error messages print it (9 significant digits).
+std::string FormatNumber(double v);
+
+/// Checks a 3x3 covariance: finite, symmetric (relative 1e-9), positive definite (or,
+/// with `semidefinite_ok`, eigenvalues >= -1e-12 of the largest entry).
 /// @throws ValidationError naming `field`.
-void ValidateCovariance(const Eigen::Matrix3d& covariance, const std::string& field);
+void ValidateCovariance(const Eigen::Matrix3d& covariance, const std::string& field, bool semidefinite_ok = false);
 
 /// One weighted component of a mixture; `label` names its association history.
 struct MixtureComponent {
