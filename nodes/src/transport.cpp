@@ -49,7 +49,12 @@ StreamPublisher::StreamPublisher(zmq::context_t& context, StreamSpec spec, const
 void StreamPublisher::Send(v1::Envelope e) {
   e.set_version(proto::kProtocolVersion);
   e.set_topic(spec_.topic);
-  const std::string payload = proto::EncodeEnvelope(e);
+  Write(proto::EncodeEnvelope(e));
+}
+
+void StreamPublisher::Write(const std::string& payload) {
+  // Conflated streams are single-part (ZMQ_CONFLATE keeps whole messages only); the
+  // others carry the topic frame first.
   if (spec_.conflate) {
     socket_.send(zmq::buffer(payload), zmq::send_flags::dontwait);
   } else {
@@ -64,13 +69,7 @@ void StreamPublisher::SendEncoded(const std::string& bytes) {
   c.limits.max_message_bytes = static_cast<std::size_t>(spec_.max_message_bytes);
   const v1::Envelope e = proto::DecodeEnvelope(bytes, c);
   if (e.topic() != spec_.topic) throw ValidationError("envelope.topic", "\"" + e.topic() + "\" on stream " + spec_.topic);
-  if (spec_.conflate) {
-    socket_.send(zmq::buffer(bytes), zmq::send_flags::dontwait);
-  } else {
-    std::array<zmq::const_buffer, 2> parts{zmq::buffer(spec_.topic), zmq::buffer(bytes)};
-    zmq::send_multipart(socket_, parts, zmq::send_flags::dontwait);
-  }
-  ++sent_;
+  Write(bytes);
 }
 
 StreamSpec streams::ByTopic(const std::string& topic) {

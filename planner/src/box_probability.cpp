@@ -29,32 +29,29 @@ template <int N>
 struct GaussLegendre {
   std::array<double, N> x{};
   std::array<double, N> w{};
+  // P_N(z) and P_N'(z) by the three-term recurrence.
+  static std::pair<double, double> Legendre(double z) {
+    double p0 = 1.0;
+    double p1 = z;
+    for (int n = 2; n <= N; ++n) {
+      const double p2 = ((2.0 * n - 1.0) * z * p1 - (n - 1.0) * p0) / n;
+      p0 = p1;
+      p1 = p2;
+    }
+    return {p1, N * (z * p1 - p0) / (z * z - 1.0)};
+  }
+
   GaussLegendre() {
     for (int i = 0; i < N; ++i) {
       double z = std::cos(std::numbers::pi * (i + 0.75) / (N + 0.5));
-      double dp = 0.0;
       for (int iter = 0; iter < 100; ++iter) {
-        double p0 = 1.0;
-        double p1 = z;
-        for (int n = 2; n <= N; ++n) {
-          const double p2 = ((2.0 * n - 1.0) * z * p1 - (n - 1.0) * p0) / n;
-          p0 = p1;
-          p1 = p2;
-        }
-        dp = N * (z * p1 - p0) / (z * z - 1.0);
-        const double dz = p1 / dp;
+        const auto [p, d] = Legendre(z);
+        const double dz = p / d;
         z -= dz;
         if (std::abs(dz) < 1e-17) break;
       }
-      // Recompute the derivative at the converged node for the weight.
-      double p0 = 1.0;
-      double p1 = z;
-      for (int n = 2; n <= N; ++n) {
-        const double p2 = ((2.0 * n - 1.0) * z * p1 - (n - 1.0) * p0) / n;
-        p0 = p1;
-        p1 = p2;
-      }
-      dp = N * (z * p1 - p0) / (z * z - 1.0);
+      // The derivative at the converged node, for the weight.
+      const double dp = Legendre(z).second;
       x[i] = z;
       w[i] = 2.0 / ((1.0 - z * z) * dp * dp);
     }

@@ -90,6 +90,8 @@ class StreamPublisher {
   std::uint64_t sent() const { return sent_; }
 
  private:
+  void Write(const std::string& payload);
+
   StreamSpec spec_;
   zmq::socket_t socket_;
   std::string endpoint_{};
