@@ -82,10 +82,20 @@ MissionResult RunMission(const Scenario& sc, std::uint64_t seed, const MissionOp
     rec.belief = estimator.belief();
     rec.time_s = t;
     if (rec.belief.lost) {
-      r.outcome = Outcome::kLostPallet;
-      r.message = rec.belief.lost_reason;
+      // Stop and look again where the vehicle stands: the estimator reinitialises
+      // from the next observation with a pose.
+      if (++r.reacquisitions > opt.max_reacquisitions) {
+        r.outcome = Outcome::kLostPallet;
+        r.message = rec.belief.lost_reason;
+        r.steps.push_back(std::move(rec));
+        break;
+      }
+      rec.plan.reason = "pallet lost (" + rec.belief.lost_reason + "): re-acquire here";
+      rec.plan.decision = planner::Decision::kStop;
+      frames = 1;
+      t += sc.vehicle.stop_overhead_s;
       r.steps.push_back(std::move(rec));
-      break;
+      continue;
     }
     rec.plan = policy->MakePlan(rec.belief.mixture);
     if (first_plan) r.first_predicted_failure = rec.plan.predicted_failure;

@@ -36,6 +36,9 @@ struct MissionOptions {
   std::string policy{"optimised"};
   int max_steps{40};
   int max_backups{4};
+  /// Times the vehicle may stop and re-acquire the pallet after the estimator lost it
+  /// (the estimator reinitialises from the next observation); beyond: lost_pallet.
+  int max_reacquisitions{2};
   double max_time_s{600.0};
   bool keep_frames{false};  ///< keep each step's camera frames and perception details
 };
@@ -64,6 +67,7 @@ struct MissionResult {
   Eigen::Vector3d final_error{Eigen::Vector3d::Zero()};  ///< vehicle in the pallet frame at the end
   int stops{0};          ///< postures where frames were taken
   int backups{0};
+  int reacquisitions{0};
   double time_s{0.0};
   double path_m{0.0};
   double first_predicted_failure{1.0};  ///< the first plan's predicted P_fail
