@@ -20,6 +20,22 @@ void ApplyCommonOptions(zmq::socket_t& s, const std::string& endpoint) {
 
 std::string LastEndpoint(const zmq::socket_t& s) { return s.get(zmq::sockopt::last_endpoint); }
 
+namespace {
+// Binds (server side of the security) or connects (client side); returns the endpoint
+// actually used (a bound wildcard port resolved).
+std::string BindOrConnect(zmq::socket_t& socket, const std::string& endpoint, bool bind,
+                          const SecurityConfig& security) {
+  if (bind) {
+    ApplyServerSecurity(socket, endpoint, security);
+    socket.bind(endpoint);
+    return LastEndpoint(socket);
+  }
+  ApplyClientSecurity(socket, endpoint, security);
+  socket.connect(endpoint);
+  return endpoint;
+}
+}  // namespace
+
 std::string ConflatedPrefix(const std::string& topic) {
   v1::Envelope e;
   e.set_version(proto::kProtocolVersion);
@@ -35,15 +51,7 @@ StreamPublisher::StreamPublisher(zmq::context_t& context, StreamSpec spec, const
   // A PUB at its HWM drops the newest message; for a latest-value stream the outbound
   // queue must keep the newest instead.
   if (spec_.conflate) socket_.set(zmq::sockopt::conflate, 1);
-  if (bind) {
-    ApplyServerSecurity(socket_, endpoint, security);
-    socket_.bind(endpoint);
-    endpoint_ = LastEndpoint(socket_);
-  } else {
-    ApplyClientSecurity(socket_, endpoint, security);
-    socket_.connect(endpoint);
-    endpoint_ = endpoint;
-  }
+  endpoint_ = BindOrConnect(socket_, endpoint, bind, security);
 }
 
 void StreamPublisher::Send(v1::Envelope e) {
@@ -91,15 +99,7 @@ StreamSubscriber::StreamSubscriber(zmq::context_t& context, StreamSpec spec, con
   } else {
     socket_.set(zmq::sockopt::subscribe, spec_.topic);
   }
-  if (bind) {
-    ApplyServerSecurity(socket_, endpoint, security);
-    socket_.bind(endpoint);
-    endpoint_ = LastEndpoint(socket_);
-  } else {
-    ApplyClientSecurity(socket_, endpoint, security);
-    socket_.connect(endpoint);
-    endpoint_ = endpoint;
-  }
+  endpoint_ = BindOrConnect(socket_, endpoint, bind, security);
 }
 
 std::optional<v1::Envelope> StreamSubscriber::Receive(std::chrono::milliseconds timeout,
