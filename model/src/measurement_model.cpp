@@ -12,6 +12,8 @@ namespace palletdock {
 void SensorNoise::Validate(const std::string& name) const {
   const std::pair<const char*, double> fields[] = {{"row_sigma_px", row_sigma_px},
                                                     {"edge_sigma_px", edge_sigma_px},
+                                                    {"row_sigma_per_m_px", row_sigma_per_m_px},
+                                                    {"edge_sigma_depth_exponent", edge_sigma_depth_exponent},
                                                     {"baseline_sigma_m", baseline_sigma_m},
                                                     {"tilt_sigma_deg", tilt_sigma_rad},
                                                     {"focal_sigma_px", focal_sigma_px},
@@ -21,6 +23,19 @@ void SensorNoise::Validate(const std::string& name) const {
       throw ValidationError(name + "." + field, "must be finite and >= 0 (" + std::to_string(v) + ")");
   if (row_sigma_px <= 0.0) throw ValidationError(name + ".row_sigma_px", "must be > 0");
   if (edge_sigma_px <= 0.0) throw ValidationError(name + ".edge_sigma_px", "must be > 0");
+  if (!(std::isfinite(edge_sigma_ref_depth_m) && edge_sigma_ref_depth_m > 0.0))
+    throw ValidationError(name + ".edge_sigma_ref_depth_m",
+                          "must be finite and > 0 (" + std::to_string(edge_sigma_ref_depth_m) + ")");
+}
+
+double SensorNoise::RowSigmaPx(double optical_depth_m) const {
+  const double g = row_sigma_per_m_px * optical_depth_m;
+  return std::sqrt(row_sigma_px * row_sigma_px + g * g);
+}
+
+double SensorNoise::EdgeSigmaPx(double optical_depth_m) const {
+  if (edge_sigma_depth_exponent == 0.0) return edge_sigma_px;
+  return edge_sigma_px * std::pow(std::max(optical_depth_m, 1e-3) / edge_sigma_ref_depth_m, edge_sigma_depth_exponent);
 }
 
 int FrameView::Samples() const {
@@ -191,8 +206,10 @@ Eigen::VectorXd MeasurementModel::FeatureSigmas(const FrameView& view) const {
   Eigen::VectorXd s(view.Samples() + 2 * static_cast<int>(view.blocks.size()));
   int k = 0;
   for (const BlockView& bv : view.blocks)
-    for (std::size_t j = 0; j < bv.columns.size(); ++j) s(k++) = noise_.row_sigma_px / std::sqrt(bv.column_weight);
-  s.tail(s.size() - k).setConstant(noise_.edge_sigma_px);
+    for (std::size_t j = 0; j < bv.columns.size(); ++j)
+      s(k++) = noise_.RowSigmaPx(camera_.OpticalDepth(bv.points_V[j])) / std::sqrt(bv.column_weight);
+  for (const BlockView& bv : view.blocks)
+    for (int e = 0; e < 2; ++e) s(k++) = noise_.EdgeSigmaPx(camera_.OpticalDepth(bv.edge_V[e]));
   return s;
 }
 
@@ -266,7 +283,8 @@ MeasurementPrediction MeasurementModel::Predict(const Pose2& X_VP, int max_colum
     // along its column ray; only its component along the face normal moves the fit.
     Eigen::Matrix2d info_da = Eigen::Matrix2d::Zero();  // (depth, orientation)
     for (std::size_t j = 0; j < bv.columns.size(); ++j) {
-      const Eigen::Matrix2d r = camera_.PointCovariance({bv.columns[j], bv.rows[j]}, 0.0, noise_.row_sigma_px);
+      const Eigen::Matrix2d r = camera_.PointCovariance({bv.columns[j], bv.rows[j]}, 0.0,
+                                                        noise_.RowSigmaPx(camera_.OpticalDepth(bv.points_V[j])));
       const double var_n = face.n.dot(r * face.n);
       const double t = face.e.dot(bv.points_V[j] - centre);
       const Eigen::Vector2d g(1.0, -t);  // normal displacement = d - alpha t
@@ -282,7 +300,8 @@ MeasurementPrediction MeasurementModel::Predict(const Pose2& X_VP, int max_colum
       const auto s1 = IntersectLines(o1, d1, face.a, face.e);
       const auto s2 = IntersectLines(o2, d2, face.a, face.e);
       const double ds_du = (s1 && s2) ? (*s2 - *s1) : 0.0;
-      var_y += 0.25 * ds_du * ds_du * noise_.edge_sigma_px * noise_.edge_sigma_px;
+      const double se = noise_.EdgeSigmaPx(camera_.OpticalDepth(bv.edge_V[k]));
+      var_y += 0.25 * ds_du * ds_du * se * se;
     }
     Eigen::Matrix3d info_B = Eigen::Matrix3d::Zero();
     info_B(0, 0) = info_da(0, 0);

@@ -232,7 +232,10 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
   r.Object("sensor_noise", [&](Reader& c) {
     SensorNoise& n = s.sensor_noise;
     c.Number("row_sigma_px", &n.row_sigma_px);
+    c.Number("row_sigma_per_m_px", &n.row_sigma_per_m_px);
     c.Number("edge_sigma_px", &n.edge_sigma_px);
+    c.Number("edge_sigma_depth_exponent", &n.edge_sigma_depth_exponent);
+    c.Number("edge_sigma_ref_depth_m", &n.edge_sigma_ref_depth_m);
     c.Bool("calibration_error", &n.calibration_error);
     c.Object("calibration_sigma", [&](Reader& k) {
       k.Number("baseline_m", &n.baseline_sigma_m);
@@ -348,7 +351,10 @@ std::string ScenarioToJson(const Scenario& s) {
         {"mount_yaw_deg", c.mount_yaw_rad / kDeg}, {"min_range_m", c.min_range_m}, {"max_range_m", c.max_range_m}}},
       {"sensor_noise",
        {{"row_sigma_px", n.row_sigma_px},
+        {"row_sigma_per_m_px", n.row_sigma_per_m_px},
         {"edge_sigma_px", n.edge_sigma_px},
+        {"edge_sigma_depth_exponent", n.edge_sigma_depth_exponent},
+        {"edge_sigma_ref_depth_m", n.edge_sigma_ref_depth_m},
         {"calibration_error", n.calibration_error},
         {"calibration_sigma",
          {{"baseline_m", n.baseline_sigma_m}, {"tilt_deg", n.tilt_sigma_rad / kDeg}, {"focal_px", n.focal_sigma_px},

@@ -162,11 +162,21 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   ceres::Problem problem(problem_options);
   ceres::HuberLoss loss(options.huber_scale);
   problem.AddParameterBlock(pose, 3);
-  const double inv_row = 1.0 / noise.row_sigma_px, inv_edge = 1.0 / noise.edge_sigma_px;
-  for (const StripeSample& s : samples) {
+  // Each edge whitened by the edge std at its block's optical depth (SensorNoise::EdgeSigmaPx).
+  auto inv_edge_of = [&](const EdgeFeature& e) {
+    return 1.0 / noise.EdgeSigmaPx(camera.OpticalDepth(initial.TransformPoint({0.0, pallet.front_blocks[e.block].center_y_m})));
+  };
+  // Each sample whitened by the row std at its own optical depth (SensorNoise::RowSigmaPx).
+  std::vector<double> inv_row(samples.size());
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const auto p = camera.Triangulate({samples[i].u_px, samples[i].v_px});
+    inv_row[i] = 1.0 / noise.RowSigmaPx(p ? camera.OpticalDepth(*p) : 0.0);
+  }
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const StripeSample& s = samples[i];
     const auto [o, d] = camera.ColumnRay(s.u_px);
-    auto* cost = new ceres::AutoDiffCostFunction<StripeCost, 1, 3>(
-        new StripeCost{cam, s.v_px, o.x(), o.y(), d.x(), d.y(), pallet.front_blocks[s.block].center_y_m, inv_row});
+    auto* cost = new ceres::AutoDiffCostFunction<StripeCost, 1, 3>(new StripeCost{
+        cam, s.v_px, o.x(), o.y(), d.x(), d.y(), pallet.front_blocks[s.block].center_y_m, inv_row[i]});
     problem.AddResidualBlock(cost, &loss, pose);
   }
   std::vector<bool> has_edge(n_blocks, false);
@@ -187,7 +197,7 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
     const Block& b = pallet.front_blocks[e.block];
     const auto [depth, inset] = EdgeOffsets(b, e.kind);
     auto* cost = new ceres::AutoDiffCostFunction<EdgeCost, 1, 3, 1>(
-        new EdgeCost{cam, e.u_px, b.center_y_m, e.side == 0 ? -1.0 : 1.0, depth, inset, inv_edge});
+        new EdgeCost{cam, e.u_px, b.center_y_m, e.side == 0 ? -1.0 : 1.0, depth, inset, inv_edge_of(e)});
     problem.AddResidualBlock(cost, &loss, pose, &widths[e.block]);
   }
 
@@ -207,8 +217,9 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   out.cost = summary.final_cost;
   out.samples_used = static_cast<int>(samples.size());
   out.edges_used = static_cast<int>(edges.size());
-  for (const StripeSample& s : samples) {
-    const double r = (s.v_px - PredictedStripeRow(camera, pallet, out.X_VP, s.block, s.u_px)) * inv_row;
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const StripeSample& s = samples[i];
+    const double r = (s.v_px - PredictedStripeRow(camera, pallet, out.X_VP, s.block, s.u_px)) * inv_row[i];
     out.chi2_samples += std::isfinite(r) ? r * r : 1e6;
   }
   for (const EdgeFeature& e : edges) {
@@ -216,7 +227,7 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
         out.X_VP.TransformPoint(EdgePoint_P(pallet.front_blocks[e.block], widths[e.block], e.side, e.kind));
     double u_pred = 0.0;
     cam.Project(p.x(), p.y(), &u_pred, static_cast<double*>(nullptr));
-    const double r = (e.u_px - u_pred) * inv_edge;
+    const double r = (e.u_px - u_pred) * inv_edge_of(e);
     out.chi2_edges += r * r;
   }
   if (!summary.IsSolutionUsable() || !std::isfinite(summary.final_cost)) {

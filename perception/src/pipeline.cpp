@@ -107,17 +107,26 @@ namespace {
 
 // The peaks of |d/du (G + B)| (Sobel, summed over the face's rows below the stripe)
 // in columns [u_lo, u_hi] at the block whose stripe is at row v_stripe, optical depth xc.
+// A vertical edge of the scene is not vertical in the image: the camera is tilted by
+// phi, so vertical lines meet at the vanishing point (cx, cy + f cot(phi)) and an edge
+// drifts by (u - cx) / (v_vp - v) px per row (1.8 px over the 60 rows of a block at 1 m
+// near the image's side). Each row's gradient is read along that line, so the summed
+// edge is the edge's column at the stripe row, where the fit predicts it.
 std::vector<ImageEdge> FindEdges(const cv::Mat& bgr, int u_lo, int u_hi, double v_stripe, double xc,
-                                 const PerceptionOptions& o, double focal) {
+                                 const PerceptionOptions& o, const CameraParams& cp) {
   std::vector<ImageEdge> out;
-  const double px_per_m = focal / std::max(xc, 0.1);
+  const double px_per_m = cp.focal_px / std::max(xc, 0.1);
   u_lo = std::max(u_lo, 2);
   u_hi = std::min(u_hi, bgr.cols - 3);
   // Rows of the block's face below the stripe (the laser plane is 0.06 m above the floor).
   const int r_lo = static_cast<int>(std::lround(v_stripe)) + 3;
   const int r_hi = std::min(bgr.rows - 2, r_lo + std::max(3, static_cast<int>(0.7 * 0.06 * px_per_m)));
   if (u_hi - u_lo < 3 || r_hi <= r_lo || r_lo < 1) return out;
-  const cv::Rect box(u_lo - 1, r_lo - 1, u_hi - u_lo + 3, r_hi - r_lo + 3);
+  const double v_vp = cp.cy_px + cp.focal_px / std::tan(std::max(cp.tilt_rad, 1e-6));
+  const double drift = (cp.cx_px - 0.5 * (u_lo + u_hi)) / (v_vp - v_stripe);  // du per row below the stripe
+  const int margin = static_cast<int>(std::ceil(std::abs(drift) * (r_hi - v_stripe))) + 1;
+  const int b_lo = std::max(1, u_lo - margin), b_hi = std::min(bgr.cols - 2, u_hi + margin);
+  const cv::Rect box(b_lo - 1, r_lo - 1, b_hi - b_lo + 3, r_hi - r_lo + 3);
   cv::Mat gb(box.height, box.width, CV_16S);
   for (int r = 0; r < box.height; ++r) {
     const std::uint8_t* p = bgr.ptr<std::uint8_t>(box.y + r) + 3 * box.x;
@@ -130,7 +139,14 @@ std::vector<ImageEdge> FindEdges(const cv::Mat& bgr, int u_lo, int u_hi, double 
   std::vector<double> d(static_cast<std::size_t>(n), 0.0);
   for (int r = 1; r < box.height - 1; ++r) {
     const float* q = dx.ptr<float>(r);
-    for (int i = 0; i < n; ++i) d[static_cast<std::size_t>(i)] += q[i + 1];
+    const double shift = drift * (box.y + r - v_stripe);
+    for (int i = 0; i < n; ++i) {
+      const double x = u_lo + i + shift - box.x;  // column in the box
+      const int x0 = static_cast<int>(std::floor(x));
+      if (x0 < 1 || x0 + 1 >= box.width - 1) continue;
+      const double t = x - x0;
+      d[static_cast<std::size_t>(i)] += (1.0 - t) * q[x0] + t * q[x0 + 1];
+    }
   }
   for (double& v : d) v = std::abs(v) / 8.0;  // Sobel's weights sum to 8 for a unit step per pixel
   const double dmax = *std::max_element(d.begin(), d.end());
@@ -222,6 +238,22 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     det.points_V.push_back(q ? *q : Eigen::Vector2d(nan, nan));
   }
 
+  // The effective row std of peak i at its triangulated optical depth.
+  auto row_sigma = [&](int i) {
+    const Eigen::Vector2d& p = det.points_V[static_cast<std::size_t>(i)];
+    return noise_.RowSigmaPx(std::isfinite(p.x()) ? camera_.OpticalDepth(p) : 0.0);
+  };
+
+  // A jump of forward distance between neighbours j and j + 1 splits a segment when it
+  // exceeds range_jump_m and gate_sigmas times the std of the difference of the two
+  // samples' ranges (noisy sensors: 2.6 px of row noise is 4 cm of range at 1 m).
+  auto jump_threshold = [&](int j) {
+    double var = 0.0;
+    for (int i : {j, j + 1})
+      var += camera_.PointCovariance({det.peaks[i].u_px, det.peaks[i].v_px}, 0.0, row_sigma(i))(0, 0);
+    return std::max(options_.range_jump_m, options_.gate_sigmas * std::sqrt(var));
+  };
+
   // 5. Segments: split at column gaps and range jumps.
   for (int i = 0; i < static_cast<int>(det.peaks.size());) {
     if (!std::isfinite(det.points_V[i].x())) {
@@ -231,7 +263,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     int j = i;
     while (j + 1 < static_cast<int>(det.peaks.size()) && std::isfinite(det.points_V[j + 1].x()) &&
            det.peaks[j + 1].u_px - det.peaks[j].u_px <= options_.max_column_gap + 1 &&
-           std::abs(det.points_V[j + 1].x() - det.points_V[j].x()) <= options_.range_jump_m &&
+           std::abs(det.points_V[j + 1].x() - det.points_V[j].x()) <= jump_threshold(j) &&
            std::max(det.peaks[j + 1].amplitude, det.peaks[j].amplitude) <=
                options_.amplitude_jump * std::max(1.0f, std::min(det.peaks[j + 1].amplitude, det.peaks[j].amplitude)))
       ++j;
@@ -258,7 +290,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         double var = 0.0;
         for (int k = a; k <= b; k += std::max(1, (b - a) / 8))
           var = std::max(
-              var, camera_.PointCovariance({det.peaks[k].u_px, det.peaks[k].v_px}, 0.0, noise_.row_sigma_px)(0, 0));
+              var, camera_.PointCovariance({det.peaks[k].u_px, det.peaks[k].v_px}, 0.0, row_sigma(k))(0, 0));
         int best = -1;
         double best_gain = 0.0;
         for (int m = a + min_piece - 1; m <= b - min_piece; ++m) {
@@ -283,7 +315,19 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       s.last = b;
       s.u_left_px = det.peaks[a].u_px;
       s.u_right_px = det.peaks[b].u_px;
-      s.width_m = (det.points_V[b] - det.points_V[a]).norm();
+      // The width along the run's weighted line: the end points' range noise (along x,
+      // several cm per sample on a noisy sensor) would lengthen the chord between them.
+      {
+        std::vector<Eigen::Vector2d> pts;
+        std::vector<Eigen::Matrix2d> covs;
+        for (int k = a; k <= b; ++k) {
+          pts.push_back(det.points_V[k]);
+          covs.push_back(camera_.PointCovariance({det.peaks[k].u_px, det.peaks[k].v_px}, 0.0, row_sigma(k)));
+        }
+        const FrontLine fl = FitFrontLine(pts, covs);
+        const Eigen::Vector2d chord = det.points_V[b] - det.points_V[a];
+        s.width_m = fl.valid ? std::abs(chord.dot(Eigen::Vector2d(fl.slope, 1.0).normalized())) : chord.norm();
+      }
       double depth = 0.0;
       for (int k = a; k <= b; ++k) depth += det.points_V[k].x();
       s.depth_m = depth / (b - a + 1);
@@ -306,21 +350,35 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     for (int k : cand)
       for (int i = det.segments[k].first; i <= det.segments[k].last; ++i) {
         pts.push_back(det.points_V[i]);
-        covs.push_back(camera_.PointCovariance({det.peaks[i].u_px, det.peaks[i].v_px}, 0.0, noise_.row_sigma_px));
+        covs.push_back(camera_.PointCovariance({det.peaks[i].u_px, det.peaks[i].v_px}, 0.0, row_sigma(i)));
       }
     det.front = FitFrontLine(pts, covs);
   }
 
   // 7. Association hypotheses: order-preserving assignments, gated on widths and spacings.
   const int n_blocks = static_cast<int>(pallet_.front_blocks.size());
+  // The row and edge std at the candidates' median optical depth stand for every
+  // sample's and edge's in the likelihood's normalisation (the same for every
+  // hypothesis of the frame).
+  double frame_row_sigma = noise_.row_sigma_px, frame_edge_sigma = noise_.edge_sigma_px;
+  {
+    std::vector<double> xc;
+    for (int k : cand)
+      for (int i = det.segments[k].first; i <= det.segments[k].last; ++i) xc.push_back(camera_.OpticalDepth(det.points_V[i]));
+    if (!xc.empty()) {
+      std::nth_element(xc.begin(), xc.begin() + xc.size() / 2, xc.end());
+      frame_row_sigma = noise_.RowSigmaPx(xc[xc.size() / 2]);
+      frame_edge_sigma = noise_.EdgeSigmaPx(xc[xc.size() / 2]);
+    }
+  }
+  const double log_sample = -std::log(frame_row_sigma) - 0.5 * kLog2Pi;
+  const double log_edge = -std::log(frame_edge_sigma) - 0.5 * kLog2Pi;
   const double log_clutter = -std::log(static_cast<double>(det.roi.row_max - det.roi.row_min + 1));
-  const double log_sample = -std::log(noise_.row_sigma_px) - 0.5 * kLog2Pi;
-  const double log_edge = -std::log(noise_.edge_sigma_px) - 0.5 * kLog2Pi;
   auto midpoint = [&](const Segment& s) { return 0.5 * (det.points_V[s.first] + det.points_V[s.last]); };
   std::vector<Eigen::Matrix2d> sample_cov(det.peaks.size(), Eigen::Matrix2d::Identity());
   for (int k : cand)
     for (int i = det.segments[k].first; i <= det.segments[k].last; ++i)
-      sample_cov[i] = camera_.PointCovariance({det.peaks[i].u_px, det.peaks[i].v_px}, 0.0, noise_.row_sigma_px);
+      sample_cov[i] = camera_.PointCovariance({det.peaks[i].u_px, det.peaks[i].v_px}, 0.0, row_sigma(i));
   // A segment's direction to the left (towards smaller u), from its weighted line.
   std::vector<Eigen::Vector2d> seg_dirs(det.segments.size(), Eigen::Vector2d(0.0, 1.0));
   for (int k : cand) {
@@ -530,7 +588,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const int u_hi = static_cast<int>(std::ceil(std::max(pred[0], pred[1]) + gate)) + 1;
         const double v_stripe = PredictedStripeRow(camera_, pallet_, X, j, 0.5 * (u_lo + u_hi));
         const std::vector<ImageEdge> found =
-            FindEdges(bgr, u_lo, u_hi, std::isfinite(v_stripe) ? v_stripe : uv_c->y(), xc, options_, cp.focal_px);
+            FindEdges(bgr, u_lo, u_hi, std::isfinite(v_stripe) ? v_stripe : uv_c->y(), xc, options_, cp);
         int pick[2] = {-1, -1};
         double dist[2] = {gate, gate};
         for (int e = 0; e < static_cast<int>(found.size()); ++e) {
@@ -561,7 +619,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     for (const StripeSample& s : c.samples) {
       const auto q = camera_.Triangulate({s.u_px, s.v_px});
       pts.push_back(*q);
-      covs.push_back(camera_.PointCovariance({s.u_px, s.v_px}, 0.0, noise_.row_sigma_px));
+      covs.push_back(camera_.PointCovariance({s.u_px, s.v_px}, 0.0, noise_.RowSigmaPx(camera_.OpticalDepth(*q))));
     }
     const FrontLine fl = FitFrontLine(pts, covs);
     const double theta = fl.valid ? fl.theta_rad : 0.0;
@@ -603,7 +661,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
           if (!std::isfinite(p0)) continue;
           found.push_back(FindEdges(bgr, static_cast<int>(std::floor(p0 - reach)),
                                     static_cast<int>(std::ceil(p0 + reach)), uv_c->y(), camera_.OpticalDepth(centre),
-                                    options_, cp.focal_px));
+                                    options_, cp));
           sides.push_back({j, side});
         }
       }
@@ -671,9 +729,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         if (tried[k] || side_edges(base.edges, e.block, e.side) != 1) continue;
         const EdgeKind other = e.kind == EdgeKind::kFlatEnd ? EdgeKind::kBevelOuter : EdgeKind::kFlatEnd;
         const double r =
-            (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, e.kind)) / noise_.edge_sigma_px;
+            (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, e.kind)) / frame_edge_sigma;
         const double ra =
-            (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, other)) / noise_.edge_sigma_px;
+            (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, other)) / frame_edge_sigma;
         const double approx = base.hypothesis.log_likelihood - 0.5 * (ra * ra - r * r) + options_.log_missed_bevel;
         if (!(approx > fitted.front().hypothesis.log_likelihood - options_.plausible_nats)) continue;
         tried[k] = true;
@@ -710,6 +768,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     c.hypothesis.covariance = c.fit.covariance;
     obs.hypotheses.push_back(c.hypothesis);
     det.fits.push_back(c.fit);
+    det.edges.push_back(c.edges);
   }
   for (const StripeSample& s : fitted.front().samples) {
     const auto q = camera_.Triangulate({s.u_px, s.v_px});

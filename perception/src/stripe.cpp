@@ -231,8 +231,47 @@ const char* ToString(PeakEstimator e) {
       return "gaussian_3_point";
     case PeakEstimator::kBlaisRioux:
       return "blais_rioux";
+    case PeakEstimator::kGaussianFit:
+      return "gaussian_fit";
+    case PeakEstimator::kCentreOfGravityWide:
+      return "centre_of_gravity_wide";
   }
   return "unknown";
+}
+
+namespace {
+double At(const float* f, int i) { return std::max(0.0, static_cast<double>(f[i])); }
+}  // namespace
+
+double WideCentreOfGravity(const float* f, int size, int i0, int w) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  if (w < 1 || i0 - w - 1 < 0 || i0 + w + 1 >= size) return nan;
+  const double bg = 0.5 * (At(f, i0 - w - 1) + At(f, i0 + w + 1));
+  double sw = 0.0, swx = 0.0;
+  for (int t = -w; t <= w; ++t) {
+    const double v = std::max(0.0, At(f, i0 + t) - bg);
+    sw += v;
+    swx += v * t;
+  }
+  return sw > 0.0 ? swx / sw : nan;
+}
+
+double HalfMaximumWidth(const float* f, int size, int i0) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  double lo_left = At(f, i0), lo_right = At(f, i0);
+  for (int i = 0; i < i0; ++i) lo_left = std::min(lo_left, At(f, i));
+  for (int i = i0 + 1; i < size; ++i) lo_right = std::min(lo_right, At(f, i));
+  const double half = 0.5 * (At(f, i0) + 0.5 * (lo_left + lo_right));
+  if (!(At(f, i0) > half)) return nan;
+  int i = i0;
+  while (i > 0 && At(f, i - 1) > half) --i;
+  if (i == 0) return nan;
+  const double left = i - (At(f, i) - half) / (At(f, i) - At(f, i - 1));
+  i = i0;
+  while (i < size - 1 && At(f, i + 1) > half) ++i;
+  if (i == size - 1) return nan;
+  const double right = i + (At(f, i) - half) / (At(f, i) - At(f, i + 1));
+  return right - left;
 }
 
 double PeakOffset(const float* f, int size, int i0, PeakEstimator estimator) {
@@ -271,6 +310,32 @@ double PeakOffset(const float* f, int size, int i0, PeakEstimator estimator) {
       if (!(ga <= 0.0 && gb > 0.0)) return g0 == 0.0 ? 0.0 : nan;
       return (i - i0) + ga / (ga - gb);
     }
+    case PeakEstimator::kGaussianFit: {
+      if (i0 < 3 || i0 >= size - 3) return nan;
+      const double f0 = at(i0);
+      if (!(f0 > 0.0)) return nan;
+      // Normal equations of log f = a + b t + c t^2, t = i - i0.
+      Eigen::Matrix3d m = Eigen::Matrix3d::Zero();
+      Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+      int used = 0;
+      for (int t = -3; t <= 3; ++t) {
+        const double v = at(i0 + t);
+        if (!(v > 0.05 * f0)) continue;
+        const double rel = kGaussianFitNoiseDn / v;
+        const double w = 1.0 / (kGaussianFitSpeckle * kGaussianFitSpeckle + rel * rel);
+        const Eigen::Vector3d g(1.0, t, t * t);
+        m += w * g * g.transpose();
+        rhs += w * std::log(v) * g;
+        ++used;
+      }
+      if (used < 3) return nan;
+      const Eigen::Vector3d abc = m.ldlt().solve(rhs);
+      if (!(abc(2) < 0.0)) return nan;
+      const double off = -0.5 * abc(1) / abc(2);
+      return std::abs(off) <= 1.0 ? off : nan;
+    }
+    case PeakEstimator::kCentreOfGravityWide:
+      return WideCentreOfGravity(f, size, i0, 3);
   }
   return nan;
 }
@@ -294,14 +359,23 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
   std::vector<StripePeak> peaks;
   if (roi.Empty() || lines.empty()) return peaks;
   const int hw = options.half_window_px;
-  const int max_size = 2 * hw + 8;
-  float prof[128];
-  std::uint8_t red[128];
+  constexpr int kPad = 12;  // rows beyond the search window for the estimators' neighbours
+  constexpr int kMaxSize = 128;
+  const int max_size = std::min(kMaxSize, 2 * hw + 2 * kPad + 4);
   const float k = static_cast<float>(options.red_gain);
-  peaks.reserve(roi.col_max - roi.col_min + 1);
+  // Pass 1: per column, the brightest filtered pixel near any line, and its profile.
+  struct Column {
+    int u{0}, a{0}, n{0}, i0{0};
+    bool saturated{false};
+    float prof[kMaxSize];
+    std::uint8_t red[kMaxSize];
+  };
+  std::vector<Column> columns;
+  columns.reserve(roi.col_max - roi.col_min + 1);
+  Column c;
   for (int u = roi.col_min; u <= roi.col_max; ++u) {
-    StripePeak best_peak;
     bool have = false;
+    Column best;
     for (const StripeLine& line : lines) {
       if (!line.found) continue;
       const double vl = line.RowAt(u);
@@ -309,44 +383,67 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
       const int lo = std::max(roi.row_min, static_cast<int>(std::floor(vl)) - hw);
       const int hi = std::min(roi.row_max, static_cast<int>(std::ceil(vl)) + hw);
       if (hi < lo) continue;
-      // The profile over [lo - 2, hi + 2] (inside the frame) for the estimators' neighbours.
-      const int a = std::max(0, lo - 2), b = std::min(bgr.rows - 1, hi + 2);
+      const int a = std::max(0, lo - kPad), b = std::min(bgr.rows - 1, hi + kPad);
       const int n = b - a + 1;
       if (n > max_size) continue;
+      c.u = u, c.a = a, c.n = n;
       for (int v = a; v <= b; ++v) {
         const std::uint8_t* p = bgr.ptr<std::uint8_t>(v) + 3 * u;
-        prof[v - a] = k * p[2] - p[0] - p[1];
-        red[v - a] = p[2];
+        c.prof[v - a] = k * p[2] - p[0] - p[1];
+        c.red[v - a] = p[2];
       }
-      int i0 = lo - a;
+      c.i0 = lo - a;
       for (int i = lo - a; i <= hi - a; ++i)
-        if (prof[i] > prof[i0]) i0 = i;
-      if (prof[i0] < options.min_amplitude) continue;
-      int clipped = 0;
-      for (int i = std::max(0, i0 - 3); i <= std::min(n - 1, i0 + 3); ++i) clipped += red[i] == 255;
-      const bool saturated = clipped >= 2;
-      // A clipped profile keeps its symmetric flanks: the Blais-Rioux zero crossing (over
-      // +-2 px) still finds its centre; the plateau's centre only when that fails.
-      double off =
-          saturated ? PeakOffset(prof, n, i0, PeakEstimator::kBlaisRioux) : std::numeric_limits<double>::quiet_NaN();
-      if (saturated && std::isfinite(off)) {
-      } else if (saturated) {
-        // The plateau's centre: centre of gravity of the clipped run (the profile is symmetric).
-        int l = i0, r = i0;
-        while (l > 0 && red[l - 1] == 255) --l;
-        while (r < n - 1 && red[r + 1] == 255) ++r;
-        double sw = 0.0, swx = 0.0;
-        for (int i = l; i <= r; ++i) sw += prof[i], swx += prof[i] * i;
-        off = (sw > 0.0 ? swx / sw : 0.5 * (l + r)) - i0;
-      } else {
-        off = PeakOffset(prof, n, i0, options.estimator);
-      }
-      if (!std::isfinite(off)) continue;
-      if (!have || prof[i0] > best_peak.amplitude)
-        best_peak = {static_cast<double>(u), a + i0 + off, prof[i0], saturated};
+        if (c.prof[i] > c.prof[c.i0]) c.i0 = i;
+      if (c.prof[c.i0] < options.min_amplitude) continue;
+      if (!have || c.prof[c.i0] > best.prof[best.i0]) best = c;
       have = true;
     }
-    if (have) peaks.push_back(best_peak);
+    if (!have) continue;
+    int clipped = 0;
+    for (int i = std::max(0, best.i0 - 3); i <= std::min(best.n - 1, best.i0 + 3); ++i) clipped += best.red[i] == 255;
+    best.saturated = clipped >= 2;
+    columns.push_back(best);
+  }
+  // The wide centre of gravity's window: the stripe's full width at half maximum, the
+  // median over the unsaturated columns (one width per frame: a column's own is noisy).
+  int cog_w = 3;
+  if (options.estimator == PeakEstimator::kCentreOfGravityWide) {
+    std::vector<double> widths;
+    for (const Column& col : columns)
+      if (!col.saturated) {
+        const double w = HalfMaximumWidth(col.prof, col.n, col.i0);
+        if (std::isfinite(w)) widths.push_back(w);
+      }
+    if (widths.size() >= 5) {
+      std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
+      cog_w = std::clamp(static_cast<int>(std::lround(widths[widths.size() / 2])), 2, kPad - 2);
+    }
+  }
+  // Pass 2: the sub-pixel offsets.
+  peaks.reserve(columns.size());
+  for (const Column& col : columns) {
+    double off = std::numeric_limits<double>::quiet_NaN();
+    if (options.estimator == PeakEstimator::kCentreOfGravityWide) {
+      // Unbiased on a clipped symmetric profile as well.
+      off = WideCentreOfGravity(col.prof, col.n, col.i0, cog_w);
+    } else if (col.saturated) {
+      // A clipped profile keeps its symmetric flanks: the Blais-Rioux zero crossing (over
+      // +-2 px) still finds its centre; the plateau's centre only when that fails.
+      off = PeakOffset(col.prof, col.n, col.i0, PeakEstimator::kBlaisRioux);
+      if (!std::isfinite(off)) {
+        int l = col.i0, r = col.i0;
+        while (l > 0 && col.red[l - 1] == 255) --l;
+        while (r < col.n - 1 && col.red[r + 1] == 255) ++r;
+        double sw = 0.0, swx = 0.0;
+        for (int i = l; i <= r; ++i) sw += col.prof[i], swx += col.prof[i] * i;
+        off = (sw > 0.0 ? swx / sw : 0.5 * (l + r)) - col.i0;
+      }
+    } else {
+      off = PeakOffset(col.prof, col.n, col.i0, options.estimator);
+    }
+    if (!std::isfinite(off)) continue;
+    peaks.push_back({static_cast<double>(col.u), col.a + col.i0 + off, col.prof[col.i0], col.saturated});
   }
   // Drop the columns whose peak is weak against the stripe's typical one (noise where
   // the laser hits nothing).

@@ -57,6 +57,56 @@ cv::Scalar Shade(const Eigen::Vector3d& albedo_bgr, double shadow, const Eigen::
   return {g * albedo_bgr.x(), g * albedo_bgr.y(), g * albedo_bgr.z()};
 }
 
+// The convex polygon `poly` (image coordinates) with every edge line moved inwards by
+// 0.5 (|n_u| + |n_v|), n its unit normal; empty when nothing is left.
+std::vector<Eigen::Vector2d> ShrinkForPixelCentres(const std::vector<Eigen::Vector2d>& poly) {
+  const std::size_t n = poly.size();
+  double area2 = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d& a = poly[i];
+    const Eigen::Vector2d& b = poly[(i + 1) % n];
+    area2 += a.x() * b.y() - a.y() * b.x();
+  }
+  if (std::abs(area2) < 1e-12) return {};
+  const double orient = area2 > 0.0 ? 1.0 : -1.0;
+  // Edge i from poly[i] to poly[i+1]: inward unit normal and the moved line (point, direction).
+  std::vector<Eigen::Vector2d> point, dir, normal;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d d = poly[(i + 1) % n] - poly[i];
+    const double len = d.norm();
+    if (len < 1e-9) continue;
+    const Eigen::Vector2d e = d / len;
+    const Eigen::Vector2d in = orient * Eigen::Vector2d(-e.y(), e.x());
+    const double offset = 0.5 * (std::abs(in.x()) + std::abs(in.y()));
+    point.push_back(poly[i] + offset * in);
+    dir.push_back(e);
+    normal.push_back(in);
+  }
+  const std::size_t m = point.size();
+  if (m < 3) return {};
+  std::vector<Eigen::Vector2d> out;
+  out.reserve(m);
+  for (std::size_t i = 0; i < m; ++i) {
+    const std::size_t j = (i + 1) % m;  // vertex between moved edges i and j
+    const double cross = dir[i].x() * dir[j].y() - dir[i].y() * dir[j].x();
+    if (std::abs(cross) < 1e-9) {
+      out.push_back(point[j]);
+      continue;
+    }
+    const Eigen::Vector2d r = point[j] - point[i];
+    const double t = (r.x() * dir[j].y() - r.y() * dir[j].x()) / cross;
+    out.push_back(point[i] + t * dir[i]);
+  }
+  // Shrunk past nothing: a moved edge runs the wrong way, or a vertex is outside an edge.
+  for (std::size_t i = 0; i < m; ++i) {
+    const Eigen::Vector2d d = out[i] - out[(i + m - 1) % m];  // the shrunk edge i
+    if (d.dot(dir[i]) < 0.0) return {};
+    for (std::size_t k = 0; k < m; ++k)
+      if ((out[k] - point[i]).dot(normal[i]) < -1e-6) return {};
+  }
+  return out;
+}
+
 // Fills a planar polygon given in the pallet frame, after clipping it to the near plane.
 void FillPolygon(const CameraMap& cam, const std::vector<Eigen::Vector3d>& corners_P, const cv::Scalar& colour,
                  cv::Mat* image) {
@@ -73,12 +123,23 @@ void FillPolygon(const CameraMap& cam, const std::vector<Eigen::Vector3d>& corne
     if (a_in != b_in) out.push_back(a + (kNearClipM - a.z()) / (b.z() - a.z()) * (b - a));
   }
   if (out.size() < 3) return;
-  std::vector<cv::Point> pts;
-  pts.reserve(out.size());
+  std::vector<Eigen::Vector2d> px;
+  px.reserve(out.size());
   for (const Eigen::Vector3d& p : out) {
-    const cv::Point2d px = cam.Pixel(p);
-    pts.emplace_back(static_cast<int>(std::lround(px.x * (1 << kShift))), static_cast<int>(std::lround(px.y * (1 << kShift))));
+    const cv::Point2d q = cam.Pixel(p);
+    px.emplace_back(q.x, q.y);
   }
+  // cv::fillConvexPoly fills every pixel whose centre lies within half a pixel of the
+  // polygon (a 10 px wide face covers 11 px), so a face shared with a later-drawn one
+  // moved half a pixel into it. Fill the polygon shrunk by that half pixel (each edge
+  // line moved inwards by 0.5 (|n_u| + |n_v|), the square's support), so the pixels
+  // filled are those whose centre lies inside the polygon.
+  px = ShrinkForPixelCentres(px);
+  if (px.size() < 3) return;
+  std::vector<cv::Point> pts;
+  pts.reserve(px.size());
+  for (const Eigen::Vector2d& q : px)
+    pts.emplace_back(static_cast<int>(std::lround(q.x() * (1 << kShift))), static_cast<int>(std::lround(q.y() * (1 << kShift))));
   cv::fillConvexPoly(*image, pts.data(), static_cast<int>(pts.size()), colour, cv::LINE_8, kShift);
 }
 

@@ -17,16 +17,23 @@ MeasurementModel Model() {
   return {CameraParams{}, PalletDescription{}, n};
 }
 
-// Features of MeasurementModel::View at X_VP with N(0, row_sigma) and N(0, edge_sigma)
-// noise: the fit's own input when the image stage is exact up to pixel noise.
+// Features of MeasurementModel::View at X_VP with N(0, RowSigmaPx(x_c)^2) and
+// N(0, EdgeSigmaPx(x_c)^2) noise: the fit's own input when the image stage is exact up
+// to pixel noise.
 void Sample(const MeasurementModel& m, const FrameView& view, std::mt19937_64& rng, std::vector<StripeSample>* s,
             std::vector<EdgeFeature>* e) {
-  std::normal_distribution<double> row(0.0, m.noise().row_sigma_px), col(0.0, m.noise().edge_sigma_px);
+  std::normal_distribution<double> unit(0.0, 1.0);
   s->clear();
   e->clear();
   for (const BlockView& bv : view.blocks) {
-    for (std::size_t j = 0; j < bv.columns.size(); ++j) s->push_back({bv.columns[j], bv.rows[j] + row(rng), bv.block});
-    for (int k = 0; k < 2; ++k) e->push_back({bv.edge_uv[k].x() + col(rng), bv.block, k, EdgeKind::kOuterCorner});
+    for (std::size_t j = 0; j < bv.columns.size(); ++j) {
+      const double sigma = m.noise().RowSigmaPx(m.camera().OpticalDepth(bv.points_V[j]));
+      s->push_back({bv.columns[j], bv.rows[j] + sigma * unit(rng), bv.block});
+    }
+    for (int k = 0; k < 2; ++k) {
+      const double sigma = m.noise().EdgeSigmaPx(m.camera().OpticalDepth(bv.edge_V[k]));
+      e->push_back({bv.edge_uv[k].x() + sigma * unit(rng), bv.block, k, EdgeKind::kOuterCorner});
+    }
   }
 }
 

@@ -77,7 +77,6 @@ TEST(PeakEstimator, BlaisRiouxHasTheSmallestWorstCaseErrorOnGaussianProfiles) {
     // Its error stays below the row noise the measurement model assumes (0.1 px).
     EXPECT_LT(err[2].rms, 0.1) << amplitude;
   }
-  EXPECT_EQ(PeakOptions{}.estimator, PeakEstimator::kBlaisRioux);
 }
 
 TEST(PeakEstimator, ReturnsNaNAtTheProfileBorder) {

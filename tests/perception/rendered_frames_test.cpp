@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
+#include <random>
 
 #include "palletdock/model/scenario.h"
 #include "palletdock/perception/pipeline.h"
@@ -101,13 +102,15 @@ TEST(RenderedFrames, PriorRoiGivesTheSamePoseAsTheFullBand) {
   EXPECT_NEAR(a.hypotheses[0].X_VP.theta, b.hypotheses[0].X_VP.theta, 1e-4);
 }
 
-// The three estimators on the rendered stripe (pixel-integrated profile, speckle and
-// read noise) against the truth rows of the block-face columns.
-TEST(RenderedFrames, BlaisRiouxRowErrorOnBlockFacesIsWithinAFewPercentOfTheBest) {
+// The estimators on the rendered stripe (pixel-integrated profile, speckle and read
+// noise, clipping at 1 m) against the truth rows of the block-face columns, saturated
+// columns included (the pipeline uses them).
+TEST(RenderedFrames, WideCentreOfGravityHasTheSmallestRowErrorOnBlockFaces) {
   Rig rig(Default());
-  const PeakEstimator all[3] = {PeakEstimator::kCentreOfGravity, PeakEstimator::kGaussian3, PeakEstimator::kBlaisRioux};
-  double sum2[3] = {0, 0, 0};
-  int n[3] = {0, 0, 0};
+  const PeakEstimator all[4] = {PeakEstimator::kCentreOfGravity, PeakEstimator::kGaussian3, PeakEstimator::kBlaisRioux,
+                                PeakEstimator::kCentreOfGravityWide};
+  double sum2[4] = {0, 0, 0, 0};
+  int n[4] = {0, 0, 0, 0};
   for (double range : {1.2, 2.0, 3.0, 4.0}) {
     for (std::uint64_t seed = 1; seed <= 3; ++seed) {
       const Pose2 truth{range, 0.0, 0.0};
@@ -115,12 +118,12 @@ TEST(RenderedFrames, BlaisRiouxRowErrorOnBlockFacesIsWithinAFewPercentOfTheBest)
       PerceptionDetails d;
       rig.perception.Process(f.image, std::nullopt, &d);
       ASSERT_FALSE(d.lines.empty());
-      for (int k = 0; k < 3; ++k) {
+      for (int k = 0; k < 4; ++k) {
         PeakOptions po;
         po.estimator = all[k];
         for (const StripePeak& p : FindStripePeaks(f.image, d.roi, d.lines, po)) {
           const sim::ColumnTruth& c = f.truth.columns[static_cast<std::size_t>(p.u_px)];
-          if (c.label != sim::SurfaceLabel::kBlockFace || p.saturated) continue;
+          if (c.label != sim::SurfaceLabel::kBlockFace) continue;
           const double e = p.v_px - c.row_px;
           if (std::abs(e) > 1.0) continue;  // another surface's stripe in that column
           sum2[k] += e * e;
@@ -129,15 +132,53 @@ TEST(RenderedFrames, BlaisRiouxRowErrorOnBlockFacesIsWithinAFewPercentOfTheBest)
       }
     }
   }
-  double rms[3];
-  for (int k = 0; k < 3; ++k) {
+  double rms[4];
+  for (int k = 0; k < 4; ++k) {
     rms[k] = std::sqrt(sum2[k] / n[k]);
     std::printf("%s: rms row error %.4f px over %d block-face columns\n", ToString(all[k]), rms[k], n[k]);
   }
-  const double best = std::min({rms[0], rms[1], rms[2]});
-  // Over ~2000 columns each rms is known to ~2 % (1 / sqrt(2n)); the estimators share
-  // the speckle, which dominates, so they differ by a few percent only.
-  EXPECT_LT(rms[2], 1.05 * best);
+  // Over ~3000 columns each rms is known to ~1.5 % (1 / sqrt(2n)); the measured margin
+  // is ~25 % (0.08 against 0.11 px), so 10 % cannot fail by chance.
+  for (int k = 0; k < 3; ++k) EXPECT_LT(rms[3], 0.9 * rms[k]) << ToString(all[k]);
+  EXPECT_EQ(PeakOptions{}.estimator, PeakEstimator::kCentreOfGravityWide);
+}
+
+// The covariance perception reports describes its scatter on rendered frames: the
+// effective row noise (SensorNoise::RowSigmaPx, correlation and range term included)
+// and the edge noise (EdgeSigmaPx) are those of the rendered sensor.
+TEST(RenderedFrames, ReportedStdMatchesTheScatterOverFrames) {
+  const Scenario s = Default();
+  for (double range : {1.5, 3.5}) {
+    Rig rig(s, 5);
+    std::vector<Eigen::Vector3d> err;
+    Eigen::Vector3d reported = Eigen::Vector3d::Zero();
+    std::mt19937_64 rng(static_cast<std::uint64_t>(10 * range));
+    std::uniform_real_distribution<double> jitter(-0.003, 0.003);
+    for (int f = 0; f < 40; ++f) {
+      // Jittered by a few pixels' footprint, so that the edges' pixel quantisation varies
+      // from frame to frame as over real poses (as palletdock accuracy does).
+      const Pose2 truth{range + jitter(rng), jitter(rng), jitter(rng) / 0.35};
+      const sim::RenderedFrame frame = rig.renderer.Render(truth, 100 + static_cast<std::uint64_t>(f));
+      Gaussian3 prior;
+      prior.mean = truth.Vector();
+      prior.covariance = Eigen::Vector3d(1e-4, 1e-4, 1e-3).asDiagonal();
+      const Observation o = rig.perception.Process(frame.image, prior);
+      ASSERT_TRUE(o.HasPose()) << o.message;
+      const PoseHypothesis& h = o.hypotheses.front();
+      err.emplace_back(h.X_VP.x - truth.x, h.X_VP.y - truth.y, WrapAngle(h.X_VP.theta - truth.theta));
+      reported += h.covariance.diagonal().cwiseSqrt() / 40.0;
+    }
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero(), var = Eigen::Vector3d::Zero();
+    for (const auto& e : err) mean += e / 40.0;
+    for (const auto& e : err) var += (e - mean).cwiseAbs2() / 39.0;
+    const Eigen::Vector3d ratio = reported.cwiseQuotient(var.cwiseSqrt());
+    std::printf("range %.1f m: reported / measured std x %.2f y %.2f theta %.2f\n", range, ratio(0), ratio(1), ratio(2));
+    // 40 frames: a std is known to 1 / sqrt(2 * 39) = 11 %; 3 of those either side.
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_GT(ratio(k), 0.67) << range << " " << k;
+      EXPECT_LT(ratio(k), 1.5) << range << " " << k;
+    }
+  }
 }
 
 TEST(RenderedFrames, NoPalletInViewGivesNoPose) {

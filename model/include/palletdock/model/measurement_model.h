@@ -30,8 +30,24 @@ namespace palletdock {
 
 /// Noise of the image features and of the calibration.
 struct SensorNoise {
-  double row_sigma_px{0.1};   ///< std of one column's stripe-centre row (eq. 8, s_q)
-  double edge_sigma_px{0.3};  ///< std of a block edge's column in the intensity image (s_p)
+  /// Effective std of one column's stripe-centre row at zero range (eq. 8, s_q): the
+  /// std that independent rows would need to give a fit over a block the variance that
+  /// the real, neighbour-correlated rows give, sigma_col sqrt(1 + 2 sum_k rho_k)
+  /// (docs/design.md, "Measurement model"; the speckle correlates neighbouring columns).
+  double row_sigma_px{0.1};
+  /// The part of the row noise that grows with the sample's optical depth x_c: the
+  /// stripe dims as 1/r against constant read noise, so its centre's read-noise error
+  /// grows as r. Row std: RowSigmaPx(x_c) = sqrt(row_sigma_px^2 + (row_sigma_per_m_px x_c)^2).
+  /// The default is that of the default render (RenderParams' defaults): read noise
+  /// 1.5 DN on k R - G - B (k = 2) over the 7-pixel centre-of-gravity window of a 1.2 px
+  /// stripe of 220 DN at 1 m (docs/design.md, "Measurement model").
+  double row_sigma_per_m_px{0.016};
+  double edge_sigma_px{0.3};  ///< std of a block edge's column at edge_sigma_ref_depth_m (s_p)
+  /// A block edge is located over the face's rows below the stripe, f 0.042 m / x_c of
+  /// them, so its column's std grows as sqrt(x_c): EdgeSigmaPx(x_c) =
+  /// edge_sigma_px (x_c / edge_sigma_ref_depth_m)^edge_sigma_depth_exponent (0: constant).
+  double edge_sigma_depth_exponent{0.5};
+  double edge_sigma_ref_depth_m{4.0};
   /// One-sigma calibration error: the camera's true values differ from the nominal
   /// ones by a seeded amount constant within a trial (BRIEF section 8).
   double baseline_sigma_m{0.0001};
@@ -39,6 +55,11 @@ struct SensorNoise {
   double focal_sigma_px{1.0};
   double yaw_sigma_rad{0.05 * 3.14159265358979323846 / 180.0};
   bool calibration_error{true};  ///< false: the simulator renders with the nominal camera
+
+  /// The effective row std of a laser sample at optical depth `optical_depth_m`.
+  double RowSigmaPx(double optical_depth_m) const;
+  /// The column std of a block edge at optical depth `optical_depth_m`.
+  double EdgeSigmaPx(double optical_depth_m) const;
 
   /// @throws ValidationError naming the field.
   void Validate(const std::string& name = "sensor_noise") const;

@@ -74,7 +74,9 @@ struct PerceptionOptions {
   double roi_n_sigma{3.0};
   int min_points{10};          ///< fewer stripe samples: too_few_points
   int max_lines{3};            ///< Radon lines searched for the stripe (surfaces at several ranges)
-  double range_jump_m{0.03};   ///< a jump of forward distance between neighbours splits a segment
+  /// A jump of forward distance between neighbours splits a segment when larger than
+  /// this and than gate_sigmas stds of the two samples' range difference.
+  double range_jump_m{0.03};
   double amplitude_jump{3.0};  ///< a stripe brightness ratio between neighbours splitting a segment (side faces)
   double bend_chi2{50.0};      ///< a run is split where two lines fit better by this (in range variances)
   double bend_min_rad{0.35};   ///< and differ in direction by more than this (bevels 45 deg, sides 90 deg)
@@ -108,6 +110,7 @@ struct PerceptionDetails {
   FrontLine front{};
   std::vector<Segment> segments{};
   std::vector<FrontFitResult> fits{};  ///< parallel to the observation's hypotheses
+  std::vector<std::vector<EdgeFeature>> edges{};  ///< the image edges each fit used, parallel to fits
 };
 
 class Perception {

@@ -87,13 +87,37 @@ std::vector<StripeLine> RadonLines(const cv::Mat& filtered, const RadonOptions& 
 StripeLine RadonLineOpenCV(const cv::Mat& filtered, const RadonOptions& options = {});
 
 /// Sub-pixel estimators of a stripe's centre across its profile.
-enum class PeakEstimator { kCentreOfGravity, kGaussian3, kBlaisRioux };
+///  - kCentreOfGravity: over the pixels above half the peak (at most +-3);
+///  - kGaussian3: the parabola through the logs of the peak pixel and its two neighbours;
+///  - kBlaisRioux: the zero crossing of the 4-tap derivative filter f(i-2)+f(i-1)-f(i+1)-f(i+2);
+///  - kGaussianFit: the weighted least-squares parabola through the logs of the 7 pixels
+///    i0-3..i0+3 (those above 5 % of the peak), weights 1 / var(log f_i) =
+///    1 / (c^2 + (s / f_i)^2): speckle multiplies the stripe by (1 + c S), so it adds
+///    c S to log f, and additive noise s adds s / f_i (kGaussianFitSpeckle, kGaussianFitNoiseDn).
+///  - kCentreOfGravityWide: WideCentreOfGravity with w = 3 px; FindStripePeaks takes w as
+///    the frame's median full width at half maximum, rounded (3 px for the 1.2 px stripe,
+///    7 px for a 3 px one). Unbiased on a clipped (saturated) symmetric profile too.
+enum class PeakEstimator { kCentreOfGravity, kGaussian3, kBlaisRioux, kGaussianFit, kCentreOfGravityWide };
+/// The weights' constants of kGaussianFit: relative (speckle) and additive (DN of the
+/// filtered value k R - G - B) noise of a profile pixel.
+inline constexpr double kGaussianFitSpeckle = 0.15;
+inline constexpr double kGaussianFitNoiseDn = 4.0;
 const char* ToString(PeakEstimator estimator);
 
 /// The sub-pixel offset of the peak from index `i0` of `profile` (a local maximum,
-/// 2 <= i0 < size - 2), by `estimator`; values below zero count as zero.
+/// 2 <= i0 < size - 2; kGaussianFit needs 3 and kCentreOfGravityWide 4 pixels each side), by `estimator`; values below zero count as zero.
 /// Returns NaN if the estimator is undefined there (e.g. a flat or degenerate profile).
 double PeakOffset(const float* profile, int size, int i0, PeakEstimator estimator);
+
+/// The centre of gravity over profile[i0 - w .. i0 + w] above the mean of the two pixels
+/// at i0 -+ (w + 1) (negative excesses count as zero), as an offset from i0; NaN if the
+/// window leaves the profile or nothing is above the background.
+double WideCentreOfGravity(const float* profile, int size, int i0, int w);
+
+/// The profile's full width at half maximum above its background (the mean of the
+/// minima left and right of i0), linearly interpolated at the two crossings; NaN if a
+/// crossing is outside the profile.
+double HalfMaximumWidth(const float* profile, int size, int i0);
 
 /// One column's stripe centre.
 struct StripePeak {
@@ -109,15 +133,16 @@ struct PeakOptions {
   double min_amplitude{12.0};  ///< of the filtered value at the peak
   /// Peaks below this fraction of the 90th percentile of the columns' peaks are dropped.
   double relative_amplitude{0.3};
-  PeakEstimator estimator{PeakEstimator::kBlaisRioux};  /// chosen by measured error (docs/perception.md)
+  PeakEstimator estimator{PeakEstimator::kCentreOfGravityWide};  ///< chosen by measured error (docs/perception.md)
   void Validate(const std::string& name = "peaks") const;
 };
 
 /// In every column of `roi`, the brightest filtered pixel within +-half_window of
 /// any of `lines` (given in frame coordinates), refined to sub-pixel (a column has at
-/// most one laser hit, so one peak). Saturated peaks (two or
-/// more clipped red pixels) use Blais-Rioux (the flanks stay symmetric), or the
-/// clipped plateau's centre where that is undefined.
+/// most one laser hit, so one peak). Saturated peaks (two or more clipped red pixels)
+/// keep the wide centre of gravity when that is the estimator (the clipped profile stays
+/// symmetric); otherwise they use Blais-Rioux, or the clipped plateau's centre where
+/// that is undefined.
 std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, const std::vector<StripeLine>& lines,
                                         const PeakOptions& options = {});
 
