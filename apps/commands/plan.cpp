@@ -17,6 +17,9 @@ struct Options {
   std::string scenario{"scenarios/default.json"};
   std::string belief{};
   std::string policy{"optimised"};
+  std::string objective{"time"};
+  double lambda{planner::OptimisedOptions{}.lambda};
+  std::string algorithm{planner::OptimisedOptions{}.algorithm};
   std::string json_out{};
 };
 
@@ -24,13 +27,21 @@ int Run(const Options& o) {
   const Scenario s = LoadScenario(o.scenario);
   const GaussianMixture belief = LoadBeliefJson(o.belief);
   const planner::WorldModel world(s);
-  auto policy = planner::MakePolicy(o.policy, world);
+  planner::OptimisedOptions options;
+  options.objective = planner::ParseObjective(o.objective);
+  options.lambda = o.lambda;
+  options.algorithm = o.algorithm;
+  auto policy = planner::MakePolicy(o.policy, world, options);
   const auto t0 = std::chrono::steady_clock::now();
   const planner::Plan p = policy->MakePlan(belief);
   const double ms = 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::printf("policy %s: decision %s, status %s (%.1f ms)\n", o.policy.c_str(), planner::ToString(p.decision),
               planner::ToString(p.status), ms);
   std::printf("  reason: %s\n", p.reason.c_str());
+  if (o.policy == "optimised")
+    std::printf("  objective %s%s, algorithm %s, %d plan predictions\n", o.objective.c_str(),
+                o.objective == "lambda" ? (" (lambda " + std::to_string(o.lambda) + " per s)").c_str() : "",
+                o.algorithm.c_str(), p.evaluations);
   std::printf("  predicted failure %.3e, accept at the check %.3f, expected time %.1f s, path %.2f m\n",
               p.predicted_failure, p.accept_probability, p.expected_time_s, p.path_length_m);
   std::printf("  next command (vehicle frame): x %.3f m, y %.3f m, yaw %.2f deg, frames %d\n", p.next_target_V.x,
@@ -55,7 +66,11 @@ int Run(const Options& o) {
                         {"predicted_failure", p.predicted_failure},
                         {"expected_time_s", p.expected_time_s},
                         {"path_length_m", p.path_length_m},
-                        {"reason", p.reason}};
+                        {"reason", p.reason},
+                        {"objective", o.objective},
+                        {"lambda", o.lambda},
+                        {"algorithm", o.algorithm},
+                        {"evaluations", p.evaluations}};
     std::ofstream(o.json_out) << j.dump(2) << "\n";
   }
   return p.decision == planner::Decision::kAbort ? 3 : 0;
@@ -67,6 +82,14 @@ const CommandRegistration kRegistration("plan", [](CLI::App& app, int* exit_code
   cmd->add_option("--scenario", opts->scenario, "scenario file")->capture_default_str();
   cmd->add_option("--belief", opts->belief, "belief JSON: components[] with weight, mean, covariance")->required();
   cmd->add_option("--policy", opts->policy, "optimised, paper, straight or reaim")->capture_default_str();
+  cmd->add_option("--objective", opts->objective,
+                  "optimised policy: time (expected time s.t. P_fail <= P_r), failure (ln P_fail) or lambda "
+                  "(ln P_fail + lambda * time)")
+      ->capture_default_str();
+  cmd->add_option("--lambda", opts->lambda, "weight of the expected time (per second) in the lambda objective")
+      ->capture_default_str();
+  cmd->add_option("--algorithm", opts->algorithm, "optimised policy: cobyla, bobyqa, slsqp, mma or mlsl")
+      ->capture_default_str();
   cmd->add_option("--json", opts->json_out, "write the plan as JSON");
   cmd->callback([opts, exit_code] { *exit_code = Run(*opts); });
 });

@@ -1,6 +1,7 @@
 #include "palletdock/planner/prediction.h"
 
 #include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -62,8 +63,15 @@ double NormalInside(double mean, double sd, double half) {
 }
 
 // Move from planned posture A to planned posture B (pallet frame) commanded from the
-// estimate; path of length len.
-void MoveStage(const WorldModel& w, const Pose2& A, const Pose2& B, double len, Joint* j) {
+// estimate; path of length len. The linearisation is the same for every component.
+struct MoveLinearisation {
+  MatN phi{MatN::Identity()};
+  MatN noise{MatN::Zero()};
+  Eigen::Matrix3d F{Eigen::Matrix3d::Identity()};
+  Eigen::Matrix3d odometry{Eigen::Matrix3d::Zero()};  // G Q_o G^T
+};
+
+MoveLinearisation LineariseMove(const WorldModel& w, const Pose2& A, const Pose2& B, double len) {
   auto end = [&](const Vec9& z) -> Eigen::Vector3d {
     const Pose2 X_PV = Add(A, z.segment<3>(0));
     const Pose2 X_VP = Inverse(X_PV);
@@ -76,53 +84,45 @@ void MoveStage(const WorldModel& w, const Pose2& A, const Pose2& B, double len, 
   const Pose2 X_VP_A = Inverse(A);
   const Pose2 t = Compose(X_VP_A, B);
   const Control u{t.x, t.y, t.theta};
-  const Eigen::Matrix3d F = MotionJacobianState(X_VP_A.Vector(), u);
+  MoveLinearisation m;
+  m.F = MotionJacobianState(X_VP_A.Vector(), u);
   const Eigen::Matrix3d G = MotionJacobianControl(X_VP_A.Vector(), u);
   const Eigen::Matrix3d Qe = ControlCovariance(w.scenario.execution_noise, u, len);
   const Eigen::Matrix3d Qo = ControlCovariance(w.scenario.odometry_noise, u, len);
-  MatN phi = MatN::Identity();
-  phi.block<3, 3>(0, 0) = J.block<3, 3>(0, 0);
-  phi.block<3, 3>(0, 3) = J.block<3, 3>(0, 3);
-  phi.block<3, 3>(3, 3) = F;
-  MatN noise = MatN::Zero();
-  noise.block<3, 3>(0, 0) = J.block<3, 3>(0, 6) * Qe * J.block<3, 3>(0, 6).transpose();
-  noise.block<3, 3>(3, 3) = G * Qo * G.transpose();
-  j->m = phi * j->m;
-  j->S = phi * j->S * phi.transpose() + noise;
-  j->P = F * j->P * F.transpose() + G * Qo * G.transpose();
+  m.phi.block<3, 3>(0, 0) = J.block<3, 3>(0, 0);
+  m.phi.block<3, 3>(0, 3) = J.block<3, 3>(0, 3);
+  m.phi.block<3, 3>(3, 3) = m.F;
+  m.odometry = G * Qo * G.transpose();
+  m.noise.block<3, 3>(0, 0) = J.block<3, 3>(0, 6) * Qe * J.block<3, 3>(0, 6).transpose();
+  m.noise.block<3, 3>(3, 3) = m.odometry;
+  return m;
 }
 
-// Kalman update of the estimate error with `frames` frames taken at posture B.
-bool MeasureStage(const WorldModel& w, const Pose2& B, int frames, Joint* j, Eigen::Matrix3d* posterior,
-                  std::string* why) {
-  const Pose2 X_VP = Inverse(B);
-  const auto& cam = w.scenario.camera;
-  if (X_VP.x < cam.min_range_m - 1e-9 || X_VP.x > cam.max_range_m + 1e-9) {
-    *why = "outside the camera's working range (" + std::to_string(X_VP.x) + " m)";
-    return false;
-  }
-  const MeasurementPrediction pred = w.measurement.Predict(X_VP);
-  if (!pred.valid || pred.blocks_visible < 3) {
-    *why = "not all three blocks in view: " + pred.reason;
-    return false;
-  }
+void MoveStage(const MoveLinearisation& m, Joint* j) {
+  j->m = m.phi * j->m;
+  j->S = m.phi * j->S * m.phi.transpose() + m.noise;
+  j->P = m.F * j->P * m.F.transpose() + m.odometry;
+}
+
+// Kalman update of the estimate error with `frames` frames taken at a posture whose
+// measurement model is `z`.
+void MeasureStage(const PostureMeasurement& z, int frames, Joint* j, Eigen::Matrix3d* posterior) {
   // The filter's gain from its own model (random / frames + systematic); the true
   // error: d+ = (I - K) d + K (S c + v), v the frames' mean random noise.
-  const Eigen::Matrix3d R = pred.Covariance(frames);
+  const double n = static_cast<double>(std::max(frames, 1));
+  const Eigen::Matrix3d R = z.random / n + z.systematic;
   const Eigen::Matrix3d K = j->P * (j->P + R).inverse();
   MatN phi = MatN::Identity();
   phi.block<3, 3>(3, 3) = Eigen::Matrix3d::Identity() - K;
-  if (w.measurement.noise().calibration_error)
-    phi.block<3, 4>(3, 6) = K * w.measurement.CalibrationSensitivity(X_VP);
+  phi.block<3, 4>(3, 6) = K * z.sensitivity;
   MatN noise = MatN::Zero();
-  noise.block<3, 3>(3, 3) = K * (pred.random / std::max(frames, 1)) * K.transpose();
+  noise.block<3, 3>(3, 3) = K * (z.random / n) * K.transpose();
   j->m = phi * j->m;
   j->S = phi * j->S * phi.transpose() + noise;
   j->S = 0.5 * (j->S + j->S.transpose());
   j->P = (Eigen::Matrix3d::Identity() - K) * j->P;
   j->P = 0.5 * (j->P + j->P.transpose());
   *posterior = j->P;
-  return true;
 }
 
 // Straight drive in from planned posture A: the vehicle drives its estimate of the
@@ -213,12 +213,94 @@ Pose2 LookingPosture(double d_m, double y_m, double dpsi_rad) {
   return {-d_m, y_m, WrapAngle(std::atan2(-y_m, d_m) + dpsi_rad)};
 }
 
-PlanPrediction PlanPredictor::Predict(const GaussianMixture& belief, const PlanSpec& spec) const {
+namespace {
+SensorNoise WithoutCalibration(SensorNoise n) {
+  n.calibration_error = false;
+  return n;
+}
+}  // namespace
+
+PlanPredictor::PlanPredictor(const WorldModel& world)
+    : world_(world),
+      random_only_(world.measurement.camera().params(), world.measurement.pallet(),
+                   WithoutCalibration(world.measurement.noise())),
+      dock_(DockingPose(world.scenario.docking_distance_m)) {
+  dock_measurement_ = Measure(dock_);
+  const Scenario& sc = world_.scenario;
+  const Pose2 retreat = LookingPosture(sc.docking_distance_m + 1.0, 0.0, 0.0);
+  retry_base_s_ = MoveBetween(world_, dock_, retreat).time_s + MoveBetween(world_, retreat, dock_).time_s +
+                  2.0 * sc.vehicle.stop_overhead_s;
+}
+
+namespace {
+bool SamePose(const Pose2& a, const Pose2& b) { return a.x == b.x && a.y == b.y && a.theta == b.theta; }
+}  // namespace
+
+const PostureMeasurement* MeasurementCache::Find(const Pose2& X_PV) const {
+  for (int i = 0; i < used_; ++i)
+    if (SamePose(key_[i], X_PV)) {
+      ++hits_;
+      return &value_[i];
+    }
+  ++misses_;
+  return nullptr;
+}
+
+void MeasurementCache::Insert(const Pose2& X_PV, const PostureMeasurement& z) {
+  key_[next_] = X_PV;
+  value_[next_] = z;
+  next_ = (next_ + 1) % kSize;
+  used_ = std::min(used_ + 1, kSize);
+}
+
+PostureMeasurement PlanPredictor::MeasureAt(const Pose2& X_PV, MeasurementCache* cache) const {
+  if (SamePose(X_PV, dock_)) return dock_measurement_;
+  if (cache) {
+    if (const PostureMeasurement* z = cache->Find(X_PV)) return *z;
+    PostureMeasurement z = Measure(X_PV);
+    cache->Insert(X_PV, z);
+    return z;
+  }
+  return Measure(X_PV);
+}
+
+PostureMeasurement PlanPredictor::Measure(const Pose2& X_PV) const {
+  PostureMeasurement z;
+  const Pose2 X_VP = Inverse(X_PV);
+  const auto& cam = world_.scenario.camera;
+  if (X_VP.x < cam.min_range_m - 1e-9 || X_VP.x > cam.max_range_m + 1e-9) {
+    z.reason = "outside the camera's working range (" + std::to_string(X_VP.x) + " m)";
+    return z;
+  }
+  // The random part from the model without calibration error; the systematic part
+  // composed here from the sensitivity, as MeasurementModel::Predict composes it,
+  // so the sensitivity (the model's costliest piece) is evaluated once.
+  const MeasurementPrediction pred = random_only_.Predict(X_VP);
+  if (!pred.valid || pred.blocks_visible < 3) {
+    z.reason = "not all three blocks in view: " + pred.reason;
+    return z;
+  }
+  z.valid = true;
+  z.random = pred.random;
+  z.systematic = pred.systematic;
+  const SensorNoise& noise = world_.measurement.noise();
+  if (noise.calibration_error) {
+    z.sensitivity = world_.measurement.CalibrationSensitivity(X_VP);
+    const Eigen::Vector4d var(noise.baseline_sigma_m * noise.baseline_sigma_m, noise.tilt_sigma_rad * noise.tilt_sigma_rad,
+                              noise.focal_sigma_px * noise.focal_sigma_px, noise.yaw_sigma_rad * noise.yaw_sigma_rad);
+    Eigen::Matrix3d sys = z.sensitivity * var.asDiagonal() * z.sensitivity.transpose();
+    z.systematic += 0.5 * (sys + sys.transpose());
+  }
+  return z;
+}
+
+PlanPrediction PlanPredictor::Predict(const GaussianMixture& belief, const PlanSpec& spec,
+                                      MeasurementCache* cache) const {
   PlanPrediction out;
   const Scenario& sc = world_.scenario;
   const Pose2 nav_VP = Pose2::FromVector(belief.components[belief.MostLikely()].gaussian.mean);
   const Pose2 start = Inverse(nav_VP);
-  const Pose2 dock = DockingPose(sc.docking_distance_m);
+  const Pose2& dock = dock_;
   const double min_step = sc.vehicle.min_step_m;
   const double fps = sc.camera.fps;
   const Eigen::Vector3d tol = sc.tolerance.Vector();
@@ -261,6 +343,31 @@ PlanPrediction PlanPredictor::Predict(const GaussianMixture& belief, const PlanS
   // stands too close to it to move and drives in from where it is.
   const Eigen::Vector3d f0 = Compose(final_posture, Pose2{drive, 0.0, 0.0}).Vector();
 
+  // What every component shares: the measurement model at each stop and at the check
+  // (validated in the plan's order), and the linearised moves.
+  std::vector<PostureMeasurement> at_stop;
+  at_stop.reserve(spec.stops.size());
+  for (std::size_t k = 0; k < spec.stops.size(); ++k) {
+    at_stop.push_back(MeasureAt(spec.stops[k].X_PV, cache));
+    if (!at_stop.back().valid) {
+      out.reason = "stop " + std::to_string(k + 1) + ": " + at_stop.back().reason;
+      return out;
+    }
+  }
+  PostureMeasurement at_check;
+  if (spec.check_at_dock) {
+    at_check = MeasureAt(final_posture);
+    if (!at_check.valid) {
+      out.reason = "check at the docking point: " + at_check.reason;
+      return out;
+    }
+  }
+  std::vector<MoveLinearisation> lin;
+  lin.reserve(postures.size());
+  for (std::size_t k = 1; k < postures.size(); ++k)
+    lin.push_back(LineariseMove(world_, postures[k - 1], postures[k], moves[k - 1].length_m));
+  if (move_to_dock) lin.push_back(LineariseMove(world_, postures.back(), dock, to_dock.length_m));
+
   // Propagate each component.
   struct Result {
     double weight, accept, accept_and_fail, log_fail;
@@ -276,22 +383,12 @@ PlanPrediction PlanPredictor::Predict(const GaussianMixture& belief, const PlanS
     Eigen::Matrix3d post = j.P;
     const bool record = i == belief.MostLikely();
     for (std::size_t k = 1; k < postures.size(); ++k) {
-      MoveStage(world_, postures[k - 1], postures[k], moves[k - 1].length_m, &j);
-      std::string why;
-      if (!MeasureStage(world_, postures[k], spec.stops[k - 1].frames, &j, &post, &why)) {
-        out.reason = "stop " + std::to_string(k) + ": " + why;
-        return out;
-      }
+      MoveStage(lin[k - 1], &j);
+      MeasureStage(at_stop[k - 1], spec.stops[k - 1].frames, &j, &post);
       if (record) out.stop_covariance.push_back(post);
     }
-    if (move_to_dock) MoveStage(world_, postures.back(), dock, to_dock.length_m, &j);
-    if (spec.check_at_dock) {
-      std::string why;
-      if (!MeasureStage(world_, final_posture, spec.dock_frames, &j, &post, &why)) {
-        out.reason = "check at the docking point: " + why;
-        return out;
-      }
-    }
+    if (move_to_dock) MoveStage(lin.back(), &j);
+    if (spec.check_at_dock) MeasureStage(at_check, spec.dock_frames, &j, &post);
     const Eigen::Matrix<double, 6, 6> S6 = j.S.topLeftCorner<6, 6>();
     const Vec6 m6 = j.m.head<6>();
     const Eigen::Vector3d f_mean = f0 + JF6 * m6;
@@ -350,9 +447,7 @@ PlanPrediction PlanPredictor::Predict(const GaussianMixture& belief, const PlanS
       return out;
     }
     out.failure = std::min(1.0, accept_and_fail / accept);
-    const Pose2 retreat = LookingPosture(sc.docking_distance_m + 1.0, 0.0, 0.0);
-    const double retry = MoveBetween(world_, dock, retreat).time_s + MoveBetween(world_, retreat, dock).time_s +
-                         2.0 * sc.vehicle.stop_overhead_s + 2.0 * spec.dock_frames / fps;
+    const double retry = retry_base_s_ + 2.0 * spec.dock_frames / fps;
     time += (1.0 / accept - 1.0) * retry;
   } else {
     out.failure = std::min(1.0, accept_and_fail);

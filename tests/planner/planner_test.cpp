@@ -150,5 +150,136 @@ TEST(Policy, RejectsBadBeliefsNamingTheField) {
   EXPECT_THROW(MakePolicy("teleport", w), ValidationError);
 }
 
+TEST(Policy, EveryAlgorithmReturnsAPlanThatMeetsTheConstraints) {
+  // The NLopt algorithms of the comparison (docs/planner.md): each result is
+  // re-predicted and re-checked after optimize(), so whatever the algorithm reports,
+  // the plan returned is feasible; on these beliefs P_r = 1e-3 is reachable (a stop
+  // near the docking point and the check there), so each must meet it.
+  const WorldModel w(Default());
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const Pose2 X{3.7 + 0.2 * u(rng), 0.1 * u(rng), 0.2 * u(rng)};
+  for (const std::string& algorithm : OptimiserAlgorithms()) {
+    OptimisedOptions o;
+    o.algorithm = algorithm;
+    auto policy = MakePolicy("optimised", w, o);
+    const Plan p = policy->MakePlan(OneFrameBelief(w, X));
+    ASSERT_EQ(p.status, PlanStatus::kOk) << algorithm << ": " << p.reason;
+    EXPECT_GT(p.evaluations, 0) << algorithm;
+    const PlanPrediction again = PlanPredictor(w).Predict(OneFrameBelief(w, X), p.spec);
+    ASSERT_TRUE(again.feasible) << algorithm << ": " << again.reason;
+    EXPECT_LE(again.failure, w.scenario.accepted_failure_probability) << algorithm;
+    EXPECT_DOUBLE_EQ(again.failure, p.predicted_failure) << algorithm;
+  }
+  OptimisedOptions bad;
+  bad.algorithm = "simplex";
+  EXPECT_THROW(MakePolicy("optimised", w, bad), ValidationError);
+}
+
+TEST(Policy, SameSeedSamePlan) {
+  // nlopt::srand before every search: the multistart (random low-discrepancy starts)
+  // gives the same plan twice.
+  const WorldModel w(Default());
+  OptimisedOptions o;
+  o.algorithm = "mlsl";
+  const GaussianMixture b = OneFrameBelief(w, {3.8, 0.08, -0.1});
+  const Plan a = MakePolicy("optimised", w, o)->MakePlan(b);
+  const Plan c = MakePolicy("optimised", w, o)->MakePlan(b);
+  ASSERT_EQ(a.spec.stops.size(), c.spec.stops.size());
+  for (std::size_t i = 0; i < a.spec.stops.size(); ++i) {
+    EXPECT_EQ(a.spec.stops[i].X_PV.x, c.spec.stops[i].X_PV.x);
+    EXPECT_EQ(a.spec.stops[i].X_PV.y, c.spec.stops[i].X_PV.y);
+    EXPECT_EQ(a.spec.stops[i].X_PV.theta, c.spec.stops[i].X_PV.theta);
+  }
+  EXPECT_EQ(a.evaluations, c.evaluations);
+}
+
+TEST(Policy, WarmBackUpIsAsGoodAsACold) {
+  // The replan after a failed check at the docking point (3 mm off axis: docking now
+  // would fail with ~4e-3 > P_r), warm-started from the stop the approach used,
+  // against the same replan searched cold. The warm one must back up, meet P_r, take
+  // fewer predictions, and lose at most 2 % of expected time (the search tolerances
+  // are 1e-3 s, the rest is where the local searches end).
+  const WorldModel w(Default());
+  auto policy = MakePolicy("optimised", w);
+  policy->MakePlan(OneFrameBelief(w, {3.9, 0.05, 0.1}));
+  const Pose2 X_VP = Inverse(Pose2{-w.scenario.docking_distance_m, 0.003, 0.0});
+  GaussianMixture at_dock;
+  at_dock.components.push_back({1.0, {X_VP.Vector(), w.measurement.Predict(X_VP).Covariance(3)}, "dock"});
+  const Plan warm = policy->MakePlan(at_dock);
+  policy->Reset();
+  const Plan cold = policy->MakePlan(at_dock);
+  for (const Plan* p : {&warm, &cold}) {
+    EXPECT_EQ(p->decision, Decision::kBackUp) << p->reason;
+    EXPECT_EQ(p->status, PlanStatus::kOk) << p->reason;
+    ASSERT_FALSE(p->spec.stops.empty());
+    EXPECT_GE(-p->spec.stops.front().X_PV.x, w.scenario.docking_distance_m + w.scenario.vehicle.min_step_m - 1e-9);
+  }
+  EXPECT_LT(warm.evaluations, cold.evaluations);
+  EXPECT_LT(warm.expected_time_s, 1.02 * cold.expected_time_s);
+}
+
+// The lambda objective's value of a plan: ln P_fail + lambda * expected time.
+double LambdaValue(const Plan& p, double lambda) { return std::log(p.predicted_failure) + lambda * p.expected_time_s; }
+
+TEST(Objective, NamesAndBadValues) {
+  EXPECT_EQ(ParseObjective("time"), Objective::kTime);
+  EXPECT_EQ(ParseObjective("failure"), Objective::kFailure);
+  EXPECT_EQ(ParseObjective("lambda"), Objective::kLambda);
+  for (Objective o : {Objective::kTime, Objective::kFailure, Objective::kLambda}) EXPECT_EQ(ParseObjective(ToString(o)), o);
+  try {
+    ParseObjective("speed");
+    ADD_FAILURE() << "no error";
+  } catch (const ValidationError& e) {
+    EXPECT_NE(std::string(e.what()).find("objective"), std::string::npos) << e.what();
+  }
+  const WorldModel w(Default());
+  for (double bad : {-0.5, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+    OptimisedOptions o;
+    o.objective = Objective::kLambda;
+    o.lambda = bad;
+    try {
+      MakePolicy("optimised", w, o);
+      ADD_FAILURE() << "no error for lambda " << bad;
+    } catch (const ValidationError& e) {
+      EXPECT_EQ(std::string(e.what()).rfind("lambda", 0), 0u) << e.what();
+    }
+  }
+}
+
+TEST(Objective, LambdaTradesFailureAgainstTime) {
+  const WorldModel w(Default());
+  const GaussianMixture b = OneFrameBelief(w, {3.9, 0.05, 0.1});
+  auto plan = [&](Objective objective, double lambda) {
+    OptimisedOptions o;
+    o.objective = objective;
+    o.lambda = lambda;
+    return MakePolicy("optimised", w, o)->MakePlan(b);
+  };
+  const Plan by_time = plan(Objective::kTime, 0.0);
+  const Plan by_failure = plan(Objective::kFailure, 0.0);
+  // lambda = 0 is the failure objective: the same searches, the same plan.
+  const Plan zero = plan(Objective::kLambda, 0.0);
+  ASSERT_EQ(zero.spec.stops.size(), by_failure.spec.stops.size());
+  EXPECT_EQ(zero.predicted_failure, by_failure.predicted_failure);
+  EXPECT_EQ(zero.expected_time_s, by_failure.expected_time_s);
+  // The failure objective finds a plan at least as reliable as the time objective's
+  // (which only has to meet P_r), and the time objective one at least as fast.
+  EXPECT_LE(by_failure.predicted_failure, by_time.predicted_failure);
+  EXPECT_LE(by_time.expected_time_s, by_failure.expected_time_s);
+  // Each lambda's plan is at least as good under its own objective as the two plans
+  // above (up to the searches' tolerance, 1e-3 in the objective), and a larger lambda
+  // does not give a slower plan.
+  double previous_time = std::numeric_limits<double>::infinity();
+  for (double lambda : {0.01, 0.1, 1.0}) {
+    const Plan p = plan(Objective::kLambda, lambda);
+    ASSERT_NE(p.decision, Decision::kAbort) << p.reason;
+    EXPECT_LE(LambdaValue(p, lambda), LambdaValue(by_time, lambda) + 1e-2) << lambda;
+    EXPECT_LE(LambdaValue(p, lambda), LambdaValue(by_failure, lambda) + 1e-2) << lambda;
+    EXPECT_LE(p.expected_time_s, previous_time + 0.05) << lambda;
+    previous_time = p.expected_time_s;
+  }
+}
+
 }  // namespace
 }  // namespace palletdock::planner

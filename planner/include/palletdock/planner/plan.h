@@ -62,6 +62,7 @@ struct Plan {
   double path_length_m{0.0};
   std::string policy{};
   std::string reason{};
+  int evaluations{0};  ///< plan predictions the policy made for this plan (optimiser cost)
 };
 
 }  // namespace palletdock::planner

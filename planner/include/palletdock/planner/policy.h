@@ -8,6 +8,7 @@
 /// belief and returns the plan and the decision for now.
 #pragma once
 
+#include <cstdint>
 #include <memory>
 #include <string>
 #include <vector>
@@ -18,17 +19,41 @@
 
 namespace palletdock::planner {
 
+/// What the optimised policy minimises.
+enum class Objective {
+  /// Expected time subject to P_fail <= P_r (the scenario's accepted failure
+  /// probability); where no plan reaches P_r, the least ln P_fail.
+  kTime = 0,
+  /// ln P_fail alone (the most reliable plan within K_max stops).
+  kFailure = 1,
+  /// ln P_fail + lambda * expected time (lambda per second): the trade-off between them.
+  kLambda = 2,
+};
+const char* ToString(Objective o);
+/// "time", "failure" or "lambda". @throws ValidationError (field "objective").
+Objective ParseObjective(const std::string& name);
+
 struct OptimisedOptions {
   int max_stops{3};                        ///< K_max of the outer search
   std::vector<int> frame_choices{1, 3};    ///< frames per stop tried by the outer search
   int dock_frames{3};                      ///< frames of the check at the docking point
   int max_evaluations_cold{150};           ///< NLopt evaluations per candidate, first plan
   int max_evaluations_warm{60};            ///< per candidate when warm-starting
-  std::string algorithm{"cobyla"};         ///< "cobyla" or "bobyqa" (penalty form)
+  /// The NLopt algorithm, by measurement (docs/planner.md, "Algorithm comparison"):
+  /// "cobyla" (LN_COBYLA, penalty form), "bobyqa" (LN_BOBYQA, penalty form), "slsqp"
+  /// (LD_SLSQP), "mma" (LD_MMA) — these two with forward-difference gradients and
+  /// P_fail <= P_r as a true constraint in the time objective — or "mlsl" (G_MLSL_LDS,
+  /// a low-discrepancy multistart with LN_COBYLA local searches).
+  std::string algorithm{"bobyqa"};
+  Objective objective{Objective::kTime};
+  double lambda{0.1};                      ///< per second, for Objective::kLambda
   std::uint64_t seed{7};                   ///< nlopt::srand, for reproducible runs
   /// @throws ValidationError naming the field.
   void Validate() const;
 };
+
+/// The algorithm names OptimisedOptions::algorithm accepts.
+std::vector<std::string> OptimiserAlgorithms();
 
 class Policy {
  public:

@@ -12,6 +12,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -51,14 +52,50 @@ struct PlanPrediction {
   std::vector<Eigen::Matrix3d> stop_covariance{};
 };
 
+/// What the measurement model says of one posture, everything a prediction needs:
+/// the filter's measurement covariance (random / frames + systematic), the random
+/// part alone, and the calibration sensitivity that carries the calibration error
+/// shared by all stops of a trial.
+struct PostureMeasurement {
+  bool valid{false};
+  std::string reason{};
+  Eigen::Matrix3d random{Eigen::Matrix3d::Zero()};
+  Eigen::Matrix3d systematic{Eigen::Matrix3d::Zero()};
+  Eigen::Matrix<double, 3, 4> sensitivity{Eigen::Matrix<double, 3, 4>::Zero()};
+};
+
+/// The last few postures' measurement models, for one optimiser (not shared between
+/// threads): successive objective evaluations often move one stop and keep the
+/// others, and the frame choices of the outer search share postures.
+class MeasurementCache {
+ public:
+  const PostureMeasurement* Find(const Pose2& X_PV) const;
+  void Insert(const Pose2& X_PV, const PostureMeasurement& z);
+  std::int64_t hits() const { return hits_; }
+  std::int64_t misses() const { return misses_; }
+
+ private:
+  static constexpr int kSize = 16;
+  Pose2 key_[kSize]{};
+  PostureMeasurement value_[kSize]{};
+  int used_{0};
+  int next_{0};
+  mutable std::int64_t hits_{0};
+  mutable std::int64_t misses_{0};
+};
+
 class PlanPredictor {
  public:
-  explicit PlanPredictor(const WorldModel& world) : world_(world) {}
+  /// Precomputes what every plan shares: the measurement at the docking point, the
+  /// straight drive in from it and the cost of a retry after a failed check.
+  explicit PlanPredictor(const WorldModel& world);
 
   /// Predicts `spec` from the current belief (X_VP, current vehicle frame). The vehicle
   /// navigates on the mean of its most likely component; each component is predicted
-  /// as the truth with that navigation. Precondition: `belief` is valid.
-  PlanPrediction Predict(const GaussianMixture& belief, const PlanSpec& spec) const;
+  /// as the truth with that navigation. Precondition: `belief` is valid. `cache`, if
+  /// given, is consulted and filled (its owner's thread only).
+  PlanPrediction Predict(const GaussianMixture& belief, const PlanSpec& spec,
+                         MeasurementCache* cache = nullptr) const;
 
   /// The default rule of the check at the docking point: dock when the probability of
   /// failing given the estimate is at most P_r (the accepted dockings then fail at a
@@ -69,10 +106,23 @@ class PlanPredictor {
   /// (X_VP) whose mean is at (or near) the docking point.
   double FailureIfDockingNow(const GaussianMixture& belief) const;
 
+  /// The measurement model at the vehicle posture `X_PV` (pallet frame): range and
+  /// view checked, the model evaluated once (the calibration sensitivity is not
+  /// computed twice). The docking point's is precomputed.
+  PostureMeasurement MeasureAt(const Pose2& X_PV, MeasurementCache* cache = nullptr) const;
+
   const WorldModel& world() const { return world_; }
 
  private:
+  PostureMeasurement Measure(const Pose2& X_PV) const;
+
   const WorldModel& world_;
+  /// The same model without the calibration term: its Predict gives the random part
+  /// without the sensitivity, which Measure computes once and composes itself.
+  MeasurementModel random_only_;
+  Pose2 dock_{};
+  PostureMeasurement dock_measurement_{};
+  double retry_base_s_{0.0};  ///< back-up and return, overheads; frames added per plan
 };
 
 /// The vehicle's pose in the pallet frame that looks at the pallet's origin from
