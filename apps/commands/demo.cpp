@@ -1,5 +1,6 @@
-// palletdock demo: one closed-loop docking from a scenario, step by step, with the top
-// view and the annotated camera frames written to an output folder.
+// palletdock demo: one closed-loop docking from a scenario over the ZeroMQ node graph
+// (mission/node_graph.h), step by step, with the top view and the annotated camera
+// frames written to an output folder.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -8,6 +9,7 @@
 
 #include "command_registry.h"
 #include "palletdock/mission/mission.h"
+#include "palletdock/mission/node_graph.h"
 #include "palletdock/perception/pipeline.h"
 
 namespace palletdock::apps {
@@ -43,12 +45,13 @@ void Annotate(const perception::Perception& perc, const std::optional<Gaussian3>
 
 int Run(const Options& o) {
   const Scenario sc = LoadScenario(o.scenario);
-  mission::MissionOptions mo;
-  mo.policy = o.policy;
-  mo.keep_frames = true;
-  std::printf("palletdock demo: scenario %s, seed %llu, policy %s (direct-call wiring)\n", sc.name.c_str(),
-              static_cast<unsigned long long>(o.seed), o.policy.c_str());
-  const mission::MissionResult r = mission::RunMission(sc, o.seed, mo);
+  mission::NodeGraphOptions go;
+  go.mission.policy = o.policy;
+  go.mission.keep_frames = true;
+  std::printf("palletdock demo: scenario %s, seed %llu, policy %s (ZeroMQ node graph over inproc://)\n",
+              sc.name.c_str(), static_cast<unsigned long long>(o.seed), o.policy.c_str());
+  mission::NodeGraphStats stats;
+  const mission::MissionResult r = mission::RunMissionOnNodeGraph(sc, o.seed, go, &stats);
   std::printf("true pallet in the start frame: x %.3f m, y %.3f m, yaw %.2f deg\n\n", r.X_WP.x, r.X_WP.y,
               r.X_WP.theta * 180 / M_PI);
   std::printf("%4s %6s | %-24s | %-38s | %9s %-8s | %s\n", "step", "t s", "true pallet (x y yaw)",
@@ -73,6 +76,12 @@ int Run(const Options& o) {
               1e3 * sc.tolerance.y_m, sc.tolerance.theta_rad * 180 / M_PI);
   std::printf("verdict: %s (%s); %d stops, %d back-ups, %.1f s, %.2f m driven\n", r.Success() ? "DOCKED" : "FAILED",
               r.message.c_str(), r.stops, r.backups, r.time_s, r.path_m);
+  std::printf("messages: %llu frames, %llu observations, %llu beliefs, %llu plans, %llu commands, %llu odometry; "
+              "%llu rejected\n",
+              static_cast<unsigned long long>(stats.frames), static_cast<unsigned long long>(stats.observations),
+              static_cast<unsigned long long>(stats.beliefs), static_cast<unsigned long long>(stats.plans),
+              static_cast<unsigned long long>(stats.commands), static_cast<unsigned long long>(stats.odometry),
+              static_cast<unsigned long long>(stats.rejected));
   std::filesystem::create_directories(o.out);
   cv::imwrite(o.out + "/docking.png", mission::DrawTopView(sc, r));
   const perception::Perception perc(sc.camera, sc.pallet, sc.sensor_noise);

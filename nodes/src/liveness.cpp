@@ -117,7 +117,10 @@ v1::PostureCommand BeliefDeadline::Tick(double now_s) {
   }
   cmd.set_sequence(++sequence_);
   cmd.set_time_s(now_s);
-  if (newest_) cmd.set_belief_sequence(newest_->sequence);
+  if (newest_) {
+    cmd.set_belief_sequence(newest_->sequence);
+    cmd.set_belief_time_s(newest_->time_s);
+  }
   return cmd;
 }
 

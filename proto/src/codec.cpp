@@ -131,6 +131,7 @@ void ValidateOdometry(const v1::Odometry& m, const ValidationContext& c, const s
   for (double v : m.covariance()) all_zero = all_zero && v == 0.0;
   if (!all_zero) ValidateCovariance(MatrixFromRowMajor(m.covariance()), f + ".covariance");
   CheckNonNegative(m.path_length_m(), f + ".path_length_m");
+  CheckNonNegative(m.duration_s(), f + ".duration_s");
   CheckTime(m.time_s(), c, f + ".time_s");
 }
 
@@ -205,6 +206,26 @@ void ValidatePlan(const v1::Plan& m, const ValidationContext& c, const std::stri
   CheckString(m.reason(), c, f + ".reason");
   CheckEnum<v1::ErrorCode>(m.error_code(), v1::ErrorCode_IsValid, f + ".error_code");
   CheckString(m.error_message(), c, f + ".error_message");
+  CheckEnum<v1::PlanStatus>(m.status(), v1::PlanStatus_IsValid, f + ".status");
+  CheckString(m.policy(), c, f + ".policy");
+  const double a = m.accept_probability();
+  if (!std::isfinite(a) || a < 0.0 || a > 1.0)
+    throw ValidationError(f + ".accept_probability", "not in [0, 1] (" + FormatNumber(a) + ")");
+  CheckNonNegative(m.path_length_m(), f + ".path_length_m");
+  CheckCount(static_cast<std::size_t>(m.stops_size()), c.limits.max_postures, f + ".stops");
+  for (int i = 0; i < m.stops_size(); ++i) {
+    const std::string sf = Idx(f + ".stops", i);
+    CheckPose(m.stops(i).vehicle_in_pallet(), sf + ".vehicle_in_pallet");
+    if (m.stops(i).frames() > c.limits.max_frames_per_posture)
+      throw ValidationError(sf + ".frames", std::to_string(m.stops(i).frames()) + " more than the limit " +
+                                                std::to_string(c.limits.max_frames_per_posture));
+  }
+  if (m.dock_frames() > c.limits.max_frames_per_posture)
+    throw ValidationError(f + ".dock_frames", std::to_string(m.dock_frames()) + " more than the limit " +
+                                                  std::to_string(c.limits.max_frames_per_posture));
+  const double r = m.dock_risk();
+  if (!std::isfinite(r) || r < 0.0 || r > 1.0)
+    throw ValidationError(f + ".dock_risk", "not in [0, 1] (" + FormatNumber(r) + ")");
 }
 
 void ValidatePostureCommand(const v1::PostureCommand& m, const ValidationContext& c, const std::string& f) {
@@ -212,6 +233,7 @@ void ValidatePostureCommand(const v1::PostureCommand& m, const ValidationContext
   if (m.has_posture()) CheckPosture(m.posture(), c, f + ".posture");
   CheckString(m.reason(), c, f + ".reason");
   CheckTime(m.time_s(), c, f + ".time_s");
+  CheckTime(m.belief_time_s(), c, f + ".belief_time_s");
 }
 
 void ValidateHeartbeat(const v1::Heartbeat& m, const ValidationContext& c, const std::string& f) {
@@ -399,6 +421,7 @@ v1::Odometry ToProto(const OdometryReading& r) {
   m.set_path_length_m(r.path_length_m);
   m.set_time_s(r.time_s);
   m.set_sequence(r.sequence);
+  m.set_duration_s(r.duration_s);
   return m;
 }
 
@@ -409,6 +432,7 @@ OdometryReading FromProto(const v1::Odometry& m) {
   r.u = {m.tx_m(), m.ty_m(), m.phi_rad()};
   r.covariance = MatrixFromRowMajor(m.covariance());
   r.path_length_m = m.path_length_m();
+  r.duration_s = m.duration_s();
   return r;
 }
 

@@ -3,7 +3,8 @@
 /// vehicle controller -> odometry -> ..., until docked, failed or aborted. Success is
 /// judged on the truth at the end: the vehicle's pose in the pallet frame against the
 /// scenario's tolerance box around the goal. This is the direct-call wiring of the
-/// components, used by the demo and by large studies.
+/// components, used by large studies; mission/node_graph.h wires the same components as
+/// ZeroMQ nodes (the demo runs that), with the same results for the same seed.
 #pragma once
 
 #include <cstdint>
@@ -16,6 +17,8 @@
 #include "palletdock/model/observation.h"
 #include "palletdock/model/scenario.h"
 #include "palletdock/planner/plan.h"
+#include "palletdock/sim/renderer.h"
+#include "palletdock/sim/scene.h"
 #include "palletdock/sim/vehicle.h"
 
 namespace palletdock::mission {
@@ -75,6 +78,20 @@ struct MissionResult {
   std::vector<StepRecord> steps{};
   bool Success() const { return outcome == Outcome::kDocked; }
 };
+
+/// The simulated world of trial `seed` as the mission draws it: the true pallet
+/// (uniform within the scenario's initial uncertainty of the nominal pose), the scene,
+/// the renderer with the trial's true camera, and the vehicle at the origin.
+struct Trial {
+  Trial(const Scenario& scenario, std::uint64_t seed);
+  Pose2 X_WP;
+  sim::Scene scene;
+  sim::Renderer renderer;
+  sim::Vehicle vehicle;
+};
+
+/// The noise seed of trial `seed`'s frame number `frame_index` (0, 1, ...).
+std::uint64_t TrialFrameSeed(std::uint64_t seed, std::uint64_t frame_index);
 
 /// Runs one docking from the scenario's initial uncertainty, trial `seed`.
 /// @throws ValidationError for a bad policy name or options.

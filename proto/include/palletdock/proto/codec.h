@@ -105,6 +105,7 @@ struct OdometryReading {
   Control u{};
   Eigen::Matrix3d covariance{Eigen::Matrix3d::Zero()};  ///< of (tx_m, ty_m, phi_rad)
   double path_length_m{0.0};
+  double duration_s{0.0};  ///< how long the motion took: the estimator's prediction step dt_s
 };
 
 palletdock::v1::Pose2 ToProto(const Pose2& pose);
