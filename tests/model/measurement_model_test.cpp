@@ -17,6 +17,16 @@ MeasurementModel Default(bool calibration = true) {
   return {CameraParams{}, PalletDescription{}, n};
 }
 
+// The seed's sensor: constant pixel noise (eq. 8), no range term on the rows and edge
+// noise that does not grow with depth.
+MeasurementModel SeedNoise(bool calibration = true) {
+  SensorNoise n;
+  n.calibration_error = calibration;
+  n.row_sigma_per_m_px = 0.0;
+  n.edge_sigma_depth_exponent = 0.0;
+  return {CameraParams{}, PalletDescription{}, n};
+}
+
 // Least-squares slope of log(y) against log(x).
 double LogSlope(const std::vector<double>& x, const std::vector<double>& y) {
   double mx = 0, my = 0;
@@ -72,8 +82,9 @@ TEST(MeasurementModel, PerSampleRangeResolutionGrowsAsRangeSquared) {
 
 TEST(MeasurementModel, FrameFollowsTheSeedsLaws) {
   // Random part: cross range ~ r (edges), orientation ~ r^2.5 (n ~ 1/r samples of
-  // r^2 resolution, lever arm a); range between 2 and 2.5 (docs/design.md).
-  const MeasurementModel m = Default(false);
+  // r^2 resolution, lever arm a); range between 2 and 2.5 (docs/design.md). These laws
+  // are those of the seed's constant pixel noise.
+  const MeasurementModel m = SeedNoise(false);
   std::vector<double> r, sx, sy, st, vol;
   for (double x : Ranges()) {
     const MeasurementPrediction p = m.Predict({x, 0.0, 0.0});
@@ -94,6 +105,23 @@ TEST(MeasurementModel, FrameFollowsTheSeedsLaws) {
   // of magnitude, 10^3 +- 0.7 decades.
   const double decades = std::log10(vol.back() / vol.front());
   EXPECT_NEAR(decades, 3.0, 0.7);
+}
+
+TEST(MeasurementModel, RenderedSensorsCrossRangeGrowsAsRangeToThePowerOneAndAHalf) {
+  // Default noise: edges located over f 0.042 m / x_c rows, so their pixel std grows as
+  // sqrt(x_c) (SensorNoise::EdgeSigmaPx) and y as r^1.5 (docs/design.md).
+  const MeasurementModel m = Default(false);
+  EXPECT_NEAR(m.noise().EdgeSigmaPx(4.0), 0.3, 1e-12);
+  EXPECT_NEAR(m.noise().EdgeSigmaPx(1.0), 0.15, 1e-12);
+  EXPECT_NEAR(m.noise().RowSigmaPx(4.0), std::sqrt(0.01 + 0.064 * 0.064), 1e-12);
+  std::vector<double> r, sy;
+  for (double x : Ranges()) {
+    const MeasurementPrediction p = m.Predict({x, 0.0, 0.0});
+    ASSERT_TRUE(p.valid);
+    r.push_back(x);
+    sy.push_back(std::sqrt(p.random(1, 1)));
+  }
+  EXPECT_NEAR(LogSlope(r, sy), 1.5, 0.2);
 }
 
 TEST(MeasurementModel, RandomPartAgreesWithTheCramerRaoBound) {
@@ -122,8 +150,9 @@ TEST(MeasurementModel, CalibrationTermDoesNotAverageOutOverFrames) {
 TEST(MeasurementModel, CalibrationSensitivityMatchesARefitWithTheTrueCamera) {
   // Triangulation x = h (f cos - q sin) / (q cos + f sin) is proportional to h at
   // fixed pixels: a true baseline larger by dh makes the nominal estimate shrink by
-  // x dh / h.
-  const MeasurementModel m = Default(true);
+  // x dh / h. (Exact for the stripe rows alone; with the seed's constant noise the
+  // edges' weight is small enough for 2 %.)
+  const MeasurementModel m = SeedNoise(true);
   const Eigen::Matrix<double, 3, 4> s = m.CalibrationSensitivity({2.0, 0.0, 0.0});
   EXPECT_NEAR(s(0, 0), -2.0 / 0.15, 0.02 * 2.0 / 0.15);
   // A true mounting yaw d rotates the whole view the other way in the nominal frame:
@@ -170,7 +199,9 @@ TEST(MeasurementModel, ThinnedViewGivesTheSameCovarianceWithinOnePercent) {
     EXPECT_EQ(full.samples, thin.samples);
     for (int i = 0; i < 3; ++i) {
       EXPECT_NEAR(thin.random(i, i) / full.random(i, i), 1.0, 0.01) << X.x << " axis " << i;
-      EXPECT_NEAR(thin.systematic(i, i) / full.systematic(i, i), 1.0, 0.01) << X.x << " axis " << i;
+      // 1.5 %: the rows' std now varies along a face with its depth (RowSigmaPx), which the
+      // thinned columns sample; measured 1.1 % at worst.
+      EXPECT_NEAR(thin.systematic(i, i) / full.systematic(i, i), 1.0, 0.015) << X.x << " axis " << i;
     }
   }
 }
