@@ -1,19 +1,16 @@
 // palletdock study: Monte Carlo of closed-loop dockings, every policy on the same
-// seeds, with the success rate, its Wilson interval, failures by cause, stops,
-// back-ups, path, time and the predicted failure against the observed rate.
-#include <atomic>
+// seeds (mission/study.h), optionally one shard of it; and `palletdock study merge`,
+// which merges shard files into exactly the single run's result.
 #include <chrono>
-#include <cmath>
 #include <cstdio>
 #include <fstream>
-#include <map>
-#include <mutex>
+#include <functional>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
-#include <thread>
 
 #include "command_registry.h"
-#include "palletdock/mission/mission.h"
+#include "palletdock/mission/study.h"
 
 namespace palletdock::apps {
 namespace {
@@ -24,110 +21,108 @@ struct Options {
   std::string policies{"optimised,paper,straight,reaim"};
   std::uint64_t seed{1};
   int threads{2};
+  std::string shard{"0/1"};
   std::string json_out{};
   std::string csv_out{};
+  std::string plots_dir{};
 };
 
-std::pair<double, double> Wilson(double k, double n) {
-  if (n <= 0) return {0.0, 1.0};
-  const double z = 1.96, p = k / n, d = 1 + z * z / n;
-  const double c = (p + z * z / (2 * n)) / d, h = z * std::sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d;
-  return {std::max(0.0, c - h), std::min(1.0, c + h)};
+struct MergeOptions {
+  std::vector<std::string> inputs{};
+  std::string json_out{};
+  std::string csv_out{};
+  std::string plots_dir{};
+  std::string scenario{};
+  bool allow_incomplete{false};
+};
+
+/// The progress bar on stderr: done/total, elapsed and the time left at the mean rate so far.
+class ProgressBar {
+ public:
+  void operator()(int done, int total) {
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    const int width = 30, filled = width * done / std::max(1, total);
+    const double left = done > 0 ? elapsed / done * (total - done) : 0.0;
+    std::fprintf(stderr, "\r[%s%s] %d/%d  %s elapsed, %s left   ", std::string(filled, '#').c_str(),
+                 std::string(width - filled, '.').c_str(), done, total, Clock(elapsed).c_str(), Clock(left).c_str());
+    if (done == total) std::fprintf(stderr, "\n");
+  }
+
+ private:
+  static std::string Clock(double s) {
+    char b[32];
+    const long t = static_cast<long>(s + 0.5);
+    if (t >= 3600)
+      std::snprintf(b, sizeof b, "%ldh%02ldm", t / 3600, t / 60 % 60);
+    else
+      std::snprintf(b, sizeof b, "%ldm%02lds", t / 60, t % 60);
+    return b;
+  }
+  std::chrono::steady_clock::time_point start_{std::chrono::steady_clock::now()};
+};
+
+void Write(const std::string& path, const std::string& text) {
+  std::ofstream out(path);
+  out << text;
+  if (!out) throw ValidationError("output", "cannot write '" + path + "'");
+  std::printf("wrote %s\n", path.c_str());
 }
 
-struct Row {
-  std::string policy;
-  std::uint64_t seed;
-  mission::MissionResult r;
-};
+void Outputs(const Scenario* scenario, const mission::StudyResult& result, const std::string& json_out,
+             const std::string& csv_out, const std::string& plots_dir) {
+  std::printf("%s", mission::StudyTable(result).c_str());
+  if (!json_out.empty()) Write(json_out, mission::StudyToJson(result).dump(1) + "\n");
+  if (!csv_out.empty()) Write(csv_out, mission::StudyCsv(result));
+  if (!plots_dir.empty()) {
+    if (scenario == nullptr) throw ValidationError("plots", "needs --scenario (the cross-range figure is of a scenario)");
+    for (const std::string& p : mission::WriteStudyPlots(*scenario, result, plots_dir)) std::printf("wrote %s\n", p.c_str());
+  }
+}
 
 int Run(const Options& o) {
   const Scenario sc = LoadScenario(o.scenario);
-  std::vector<std::string> policies;
-  {
-    std::stringstream ss(o.policies);
-    for (std::string p; std::getline(ss, p, ',');) policies.push_back(p);
-  }
-  const int total = o.trials * static_cast<int>(policies.size());
-  std::vector<Row> rows(total);
-  std::atomic<int> next{0}, done{0};
-  std::mutex print;
-  const auto t0 = std::chrono::steady_clock::now();
-  auto worker = [&] {
-    for (int i = next++; i < total; i = next++) {
-      const int trial = i / static_cast<int>(policies.size());
-      const std::string& pol = policies[i % policies.size()];
-      mission::MissionOptions mo;
-      mo.policy = pol;
-      rows[i] = {pol, o.seed + trial, mission::RunMission(sc, o.seed + trial, mo)};
-      const int d = ++done;
-      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      std::lock_guard<std::mutex> lock(print);
-      const int width = 30, filled = width * d / total;
-      std::fprintf(stderr, "\r[%s%s] %d/%d  %.0f s elapsed, %.0f s left   ", std::string(filled, '#').c_str(),
-                   std::string(width - filled, '.').c_str(), d, total, el, el / d * (total - d));
-    }
-  };
-  std::vector<std::thread> pool;
-  for (int t = 0; t < std::max(1, o.threads); ++t) pool.emplace_back(worker);
-  for (auto& t : pool) t.join();
-  std::fprintf(stderr, "\n");
+  mission::StudyOptions so;
+  so.policies.clear();
+  std::stringstream ss(o.policies);
+  for (std::string p; std::getline(ss, p, ',');) so.policies.push_back(p);
+  so.trials = o.trials;
+  so.seed = o.seed;
+  so.threads = o.threads;
+  mission::ParseShard(o.shard, &so, "--shard");
+  so.Validate();
+  const std::size_t mine = mission::ShardTrials(so.trials, so.shard_index, so.shard_count).size();
+  std::fprintf(stderr, "palletdock study: %zu trials x %zu policies (shard %d/%d) on %d thread(s)\n", mine,
+               so.policies.size(), so.shard_index, so.shard_count, so.threads);
+  ProgressBar bar;
+  const mission::StudyResult result = mission::RunStudy(sc, so, std::ref(bar));
+  Outputs(&sc, result, o.json_out, o.csv_out, o.plots_dir);
+  return 0;
+}
 
-  std::printf("palletdock study: scenario %s, %d trials per policy, seeds %llu..%llu\n\n", sc.name.c_str(), o.trials,
-              static_cast<unsigned long long>(o.seed), static_cast<unsigned long long>(o.seed + o.trials - 1));
-  std::printf("%-10s %7s %9s %17s %10s | %5s %5s %5s %5s %5s %5s %5s | %6s %7s %7s %7s | %10s\n", "policy", "trials",
-              "success", "95% Wilson", "fail up95", "lat", "head", "depth", "lost", "bkup", "plan", "steps", "stops",
-              "backups", "path m", "time s", "pred fail");
-  nlohmann::json jp = nlohmann::json::array();
-  for (const std::string& pol : policies) {
-    int n = 0, ok = 0, stops = 0, backups = 0;
-    double time = 0, path = 0, pred = 0;
-    std::map<std::string, int> causes;
-    for (const Row& r : rows)
-      if (r.policy == pol) {
-        ++n;
-        ok += r.r.Success();
-        if (!r.r.Success()) ++causes[mission::ToString(r.r.outcome)];
-        stops += r.r.stops;
-        backups += r.r.backups;
-        time += r.r.time_s;
-        path += r.r.path_m;
-        pred += r.r.first_predicted_failure;
-      }
-    const auto [lo, hi] = Wilson(ok, n);
-    const double fr = 1.0 - static_cast<double>(ok) / n;
-    std::printf("%-10s %7d %9.4f %8.4f-%8.4f %10.2e | %5d %5d %5d %5d %5d %5d %5d | %6.2f %7.2f %7.2f %7.1f | %10.2e\n",
-                pol.c_str(), n, 1.0 - fr, lo, hi, 1.0 - lo, causes["lateral"], causes["heading"], causes["depth"],
-                causes["lost_pallet"], causes["backup_limit"], causes["planner_error"], causes["step_limit"],
-                double(stops) / n, double(backups) / n, path / n, time / n, pred / n);
-    jp.push_back({{"name", pol},
-                  {"trials", n},
-                  {"successes", ok},
-                  {"failure_rate", fr},
-                  {"failure_upper95", 1.0 - lo},
-                  {"mean_time_s", time / n},
-                  {"mean_path_m", path / n},
-                  {"mean_stops", double(stops) / n},
-                  {"backups", backups},
-                  {"mean_predicted_failure", pred / n},
-                  {"failures_by_cause", causes}});
+int Merge(const MergeOptions& o) {
+  std::vector<mission::StudyResult> shards;
+  for (const std::string& f : o.inputs) {
+    std::ifstream in(f);
+    if (!in) throw ValidationError("merge", "cannot read '" + f + "'");
+    nlohmann::json j;
+    try {
+      in >> j;
+    } catch (const nlohmann::json::exception& e) {
+      throw ValidationError(f, std::string("not JSON: ") + e.what());
+    }
+    shards.push_back(mission::StudyFromJson(j, f));
   }
-  std::printf("\nfail up95 = upper end of the 95%% Wilson interval of the failure rate; pred fail = mean of the first\n"
-              "plan's predicted failure probability (before moving)\n");
-  if (!o.json_out.empty()) {
-    std::ofstream(o.json_out) << nlohmann::json{{"scenario", sc.name}, {"trials", o.trials}, {"seed", o.seed}, {"policies", jp}}.dump(2)
-                              << "\n";
-    std::printf("wrote %s\n", o.json_out.c_str());
+  const mission::StudyResult merged = mission::MergeShards(shards, o.allow_incomplete);
+  std::optional<Scenario> sc;
+  if (!o.scenario.empty()) {
+    sc = LoadScenario(o.scenario);
+    if (mission::ScenarioFingerprint(*sc) != merged.scenario_fingerprint)
+      throw ValidationError("--scenario", "'" + o.scenario + "' is not the scenario the shards ran (fingerprint " +
+                                              mission::ScenarioFingerprint(*sc) + " against " +
+                                              merged.scenario_fingerprint + ")");
   }
-  if (!o.csv_out.empty()) {
-    std::ofstream csv(o.csv_out);
-    csv << "policy,seed,outcome,error_x_m,error_y_m,error_theta_rad,stops,backups,time_s,path_m,first_predicted_failure\n";
-    for (const Row& r : rows)
-      csv << r.policy << "," << r.seed << "," << mission::ToString(r.r.outcome) << "," << r.r.final_error.x() << ","
-          << r.r.final_error.y() << "," << r.r.final_error.z() << "," << r.r.stops << "," << r.r.backups << ","
-          << r.r.time_s << "," << r.r.path_m << "," << r.r.first_predicted_failure << "\n";
-    std::printf("wrote %s\n", o.csv_out.c_str());
-  }
+  std::printf("merged %zu shard file(s): %zu dockings\n", o.inputs.size(), merged.records.size());
+  Outputs(sc ? &*sc : nullptr, merged, o.json_out, o.csv_out, o.plots_dir);
   return 0;
 }
 
@@ -135,13 +130,32 @@ const CommandRegistration kRegistration("study", [](CLI::App& app, int* exit_cod
   auto opts = std::make_shared<Options>();
   CLI::App* cmd = app.add_subcommand("study", "Monte Carlo of closed-loop dockings, policies side by side");
   cmd->add_option("--scenario", opts->scenario, "scenario file")->capture_default_str();
-  cmd->add_option("--trials", opts->trials, "trials per policy")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--trials", opts->trials, "trials per policy (of the whole study)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--policies", opts->policies, "comma-separated policies")->capture_default_str();
-  cmd->add_option("--seed", opts->seed, "first trial seed")->capture_default_str();
+  cmd->add_option("--seed", opts->seed, "first trial seed (trial i: seed + i)")->capture_default_str();
   cmd->add_option("--threads", opts->threads, "worker threads")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--json", opts->json_out, "write the summary as JSON");
-  cmd->add_option("--csv", opts->csv_out, "write one row per trial");
-  cmd->callback([opts, exit_code] { *exit_code = Run(*opts); });
+  cmd->add_option("--shard", opts->shard, "run shard i of n (trials with index mod n = i), e.g. 3/16")
+      ->capture_default_str();
+  cmd->add_option("--json", opts->json_out, "write the summary and the per-trial records as JSON");
+  cmd->add_option("--csv", opts->csv_out, "write one row per docking");
+  cmd->add_option("--plots", opts->plots_dir, "write success_time.png, cross_range.png, calibration.png here");
+
+  auto mopts = std::make_shared<MergeOptions>();
+  CLI::App* merge = cmd->add_subcommand("merge", "merge shard JSON files into the whole study's result");
+  merge->add_option("shards", mopts->inputs, "shard JSON files")->required()->check(CLI::ExistingFile);
+  merge->add_option("--json", mopts->json_out, "write the merged study as JSON");
+  merge->add_option("--csv", mopts->csv_out, "write one row per docking");
+  merge->add_option("--plots", mopts->plots_dir, "write the plots here (needs --scenario)");
+  merge->add_option("--scenario", mopts->scenario, "the scenario file, checked against the shards' fingerprint");
+  merge->add_flag("--allow-incomplete", mopts->allow_incomplete, "merge even if shards are missing");
+  merge->callback([mopts, exit_code] { *exit_code = Merge(*mopts); });
+
+  cmd->callback([cmd, merge, opts, exit_code] {
+    if (merge->parsed()) return;
+    *exit_code = Run(*opts);
+  });
 });
 
 }  // namespace

@@ -208,8 +208,46 @@ void ConsistencyOptions::Validate() const {
     fail("band_probability", "must be in (0, 1) (" + FormatNumber(band_probability) + ")");
 }
 
+SourcedMotion ModelMotionSource::Move(const Pose2& true_X_VP, const Control& u_cmd, std::mt19937_64& rng) {
+  SourcedMotion m;
+  const Control u_true =
+      Control::FromVector(u_cmd.Vector() + SampleGaussian(ControlCovariance(scenario_.execution_noise, u_cmd), rng));
+  m.true_X_VP = Pose2::FromVector(MoveRelativePose(true_X_VP.Vector(), u_true));
+  m.odometry =
+      Control::FromVector(u_true.Vector() + SampleGaussian(ControlCovariance(scenario_.odometry_noise, u_cmd), rng));
+  m.odometry_covariance = ControlCovariance(scenario_.odometry_noise, m.odometry);
+  m.duration_s = Eigen::Vector2d(u_cmd.tx_m, u_cmd.ty_m).norm() / scenario_.vehicle.speed_forward_mps +
+                 scenario_.vehicle.stop_overhead_s;
+  m.moved = true;
+  return m;
+}
+
+namespace {
+// Whether `label` ("a|b|c", as ChildLabel builds it) takes, at each step, one of the
+// accepted labels of that step.
+bool IsTrueHistory(const std::string& label, const std::vector<std::vector<std::string>>& accepted) {
+  std::size_t start = 0;
+  for (std::size_t k = 0; k < accepted.size(); ++k) {
+    if (start > label.size()) return false;
+    std::size_t end = k + 1 < accepted.size() ? label.find('|', start) : label.size();
+    if (end == std::string::npos) return false;
+    const std::string token = label.substr(start, end - start);
+    if (std::find(accepted[k].begin(), accepted[k].end(), token) == accepted[k].end()) return false;
+    start = end + 1;
+  }
+  return start == label.size() + 1;
+}
+}  // namespace
+
 ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOptions& estimator_options,
                                  const ConsistencyOptions& options, ObservationSource& source) {
+  ModelMotionSource motion(scenario);
+  return RunConsistency(scenario, estimator_options, options, source, motion);
+}
+
+ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOptions& estimator_options,
+                                 const ConsistencyOptions& options, ObservationSource& source,
+                                 MotionSource& motion) {
   options.Validate();
   scenario.Validate();
   estimator_options.Validate();
@@ -220,7 +258,8 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
   const double start_distance = prior.mean.head<2>().norm();
 
   const int K = options.steps;
-  std::vector<double> nees_top(K, 0.0), nees_mix(K, 0.0), distance(K, 0.0), top(K, 0.0);
+  std::vector<double> nees_top(K, 0.0), nees_mix(K, 0.0), distance(K, 0.0), top(K, 0.0), nees_true(K, 0.0);
+  std::vector<int> n_true(K, 0);
   std::vector<Eigen::Vector3d> sq_err(K, Eigen::Vector3d::Zero());
   ConsistencyReport report;
   report.trials = options.trials;
@@ -238,8 +277,10 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
       for (int i = 0; i < 3; ++i) truth(i) += scenario.initial.half_range(i) * u11(rng);
     }
     truth.z() = WrapAngle(truth.z());
+    motion.BeginTrial(t, Pose2::FromVector(truth), rng);
     Estimator estimator(estimator_options, prior, &model, 0.0);
-    std::string true_history = "prior";
+    // The accepted labels of each step of the true association history.
+    std::vector<std::vector<std::string>> true_history{{"prior"}};
     std::uint64_t sequence = 0;
     for (int k = 0; k < K; ++k) {
       if (k > 0) {
@@ -249,14 +290,11 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
         const Eigen::Vector3d est = best.gaussian.mean;
         const double d_k = start_distance + (final_distance - start_distance) * k / std::max(1, K - 1);
         const Control u_cmd{est.x() - d_k * std::cos(est.z()), est.y() - d_k * std::sin(est.z()), est.z()};
-        const Control u_true =
-            Control::FromVector(u_cmd.Vector() + SampleGaussian(ControlCovariance(scenario.execution_noise, u_cmd), rng));
-        truth = MoveRelativePose(truth, u_true);
-        const Control u_odo =
-            Control::FromVector(u_true.Vector() + SampleGaussian(ControlCovariance(scenario.odometry_noise, u_cmd), rng));
-        const double drive_s = Eigen::Vector2d(u_cmd.tx_m, u_cmd.ty_m).norm() / scenario.vehicle.speed_forward_mps +
-                               scenario.vehicle.stop_overhead_s;
-        estimator.Predict(u_odo, ControlCovariance(scenario.odometry_noise, u_odo), drive_s);
+        const SourcedMotion m = motion.Move(Pose2::FromVector(truth), u_cmd, rng);
+        if (m.moved) {
+          truth = m.true_X_VP.Vector();
+          estimator.Predict(m.odometry, m.odometry_covariance, m.duration_s);
+        }
       }
       for (int f = 0; f < options.frames_per_step; ++f) {
         if (f > 0) estimator.Predict(Control{}, Eigen::Matrix3d::Zero(), options.frame_period_s);
@@ -266,26 +304,33 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
         so.observation.time_s = ctx.time_s;
         const UpdateSummary s = estimator.Update(so.observation);
         if (!so.observation.HasPose()) continue;
-        const bool has_true = so.true_hypothesis >= 0;
-        const std::string label =
-            has_true ? ChildLabel("", so.observation.hypotheses[static_cast<std::size_t>(so.true_hypothesis)].label,
-                                  static_cast<std::size_t>(so.true_hypothesis))
-                     : std::string("-");
+        std::vector<int> true_set = so.true_hypotheses;
+        if (true_set.empty() && so.true_hypothesis >= 0) true_set.push_back(so.true_hypothesis);
+        std::vector<std::string> labels;
+        for (const int i : true_set)
+          if (i >= 0 && i < static_cast<int>(so.observation.hypotheses.size()))
+            labels.push_back(ChildLabel("", so.observation.hypotheses[static_cast<std::size_t>(i)].label,
+                                        static_cast<std::size_t>(i)));
         if (s.outcome == UpdateSummary::Outcome::kInitialised)
-          true_history = label;
+          true_history = {labels};
         else if (s.outcome == UpdateSummary::Outcome::kUpdated)
-          true_history += "|" + label;
+          true_history.push_back(labels);
       }
       const GaussianMixture& mixture = estimator.belief().mixture;
       const MixtureComponent& best = mixture.components[mixture.MostLikely()];
-      nees_top[k] += Nees(truth, best.gaussian);
+      const double nees = Nees(truth, best.gaussian);
+      nees_top[k] += nees;
       nees_mix[k] += Nees(truth, mixture.MomentMatched());
       Eigen::Vector3d e = truth - best.gaussian.mean;
       e.z() = WrapAngle(e.z());
       sq_err[k] += e.cwiseAbs2();
       distance[k] += truth.head<2>().norm();
-      const bool true_top = best.label == true_history;
+      const bool true_top = IsTrueHistory(best.label, true_history);
       top[k] += true_top ? 1.0 : 0.0;
+      if (true_top) {
+        nees_true[k] += nees;
+        ++n_true[k];
+      }
       if (k == K - 1) {
         true_top_end += true_top ? 1 : 0;
         report.lost_trials += estimator.belief().lost ? 1 : 0;
@@ -295,7 +340,7 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
 
   const double n = options.trials;
   const std::array<double, 2> band = MeanChiSquareBand(options.band_probability, 3.0, options.trials);
-  int in_band = 0;
+  int in_band = 0, steps_with_true = 0;
   Eigen::Vector3d total_sq = Eigen::Vector3d::Zero();
   for (int k = 0; k < K; ++k) {
     StepStatistics s;
@@ -308,12 +353,19 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
     s.in_band = s.nees_top >= band[0] && s.nees_top <= band[1];
     s.true_association_top_rate = top[k] / n;
     s.rms = (sq_err[k] / n).cwiseSqrt();
+    s.true_association_samples = n_true[k];
+    s.nees_top_true_association = n_true[k] > 0 ? nees_true[k] / n_true[k] : 0.0;
+    if (n_true[k] > 0) {
+      report.nees_true_association_mean += s.nees_top_true_association;
+      ++steps_with_true;
+    }
     in_band += s.in_band ? 1 : 0;
     report.nees_mean += s.nees_top / K;
     report.nees_mixture_mean += s.nees_mixture / K;
     total_sq += sq_err[k];
     report.steps.push_back(s);
   }
+  if (steps_with_true > 0) report.nees_true_association_mean /= steps_with_true;
   report.nees_band = band;
   report.fraction_in_band = static_cast<double>(in_band) / K;
   report.true_association_top_rate = true_top_end / n;
@@ -332,6 +384,7 @@ std::string ConsistencyReportToJson(const ConsistencyReport& r) {
   j["true_association_top_rate"] = r.true_association_top_rate;
   j["rms"] = vec(r.rms);
   j["lost_trials"] = r.lost_trials;
+  j["nees_true_association_mean"] = r.nees_true_association_mean;
   j["steps"] = nlohmann::json::array();
   for (const StepStatistics& s : r.steps)
     j["steps"].push_back({{"step", s.step},
@@ -342,7 +395,9 @@ std::string ConsistencyReportToJson(const ConsistencyReport& r) {
                           {"band", {s.band[0], s.band[1]}},
                           {"in_band", s.in_band},
                           {"true_association_top_rate", s.true_association_top_rate},
-                          {"rms", vec(s.rms)}});
+                          {"rms", vec(s.rms)},
+                          {"nees_top_true_association", s.nees_top_true_association},
+                          {"true_association_samples", s.true_association_samples}});
   return j.dump(2);
 }
 

@@ -18,6 +18,7 @@
 #include "palletdock/estimator/estimator.h"
 #include "palletdock/model/belief.h"
 #include "palletdock/model/measurement_model.h"
+#include "palletdock/model/motion.h"
 #include "palletdock/model/observation.h"
 #include "palletdock/model/scenario.h"
 
@@ -60,6 +61,10 @@ struct FrameContext {
 struct SourcedObservation {
   Observation observation{};
   int true_hypothesis{-1};
+  /// Every hypothesis that is a true association, when several are (e.g. the same
+  /// blocks with and without a missed bevel); empty: just true_hypothesis. A component
+  /// holds the true association when each step of its history is one of these.
+  std::vector<int> true_hypotheses{};
 };
 
 class ObservationSource {
@@ -95,6 +100,44 @@ class ModelObservationSource final : public ObservationSource {
   Eigen::Vector4d calibration_error_{Eigen::Vector4d::Zero()};
 };
 
+/// What happened to one commanded move along the approach.
+struct SourcedMotion {
+  bool moved{false};        ///< false: the command was refused; the truth and the filter stay
+  std::string reason{};     ///< why it was refused
+  Pose2 true_X_VP{};        ///< the truth after the move: the pallet in the new vehicle frame
+  Control odometry{};       ///< what odometry reports, given to Predict
+  Eigen::Matrix3d odometry_covariance{Eigen::Matrix3d::Zero()};  ///< its Q_u
+  double duration_s{0.0};   ///< time the move took (the filter's dt)
+};
+
+/// Moves the vehicle along the approach: executes a command with execution error and
+/// reports odometry. The default (ModelMotionSource) samples the scenario's Q_u; a
+/// simulator can drive its own vehicle.
+class MotionSource {
+ public:
+  virtual ~MotionSource() = default;
+  /// Called before each trial with the trial's initial truth.
+  virtual void BeginTrial(int trial, const Pose2& true_X_VP, std::mt19937_64& rng) = 0;
+  /// Executes `command` (the target posture in the current vehicle frame as a Control,
+  /// ControlTo of it) from the truth `true_X_VP`.
+  virtual SourcedMotion Move(const Pose2& true_X_VP, const Control& command, std::mt19937_64& rng) = 0;
+};
+
+/// u_true = u_cmd + e, e ~ N(0, ControlCovariance(execution_noise, u_cmd)); the truth
+/// moved by MoveRelativePose(truth, u_true); odometry u_true + w, w ~ N(0,
+/// ControlCovariance(odometry_noise, u_cmd)), reported with ControlCovariance(odometry_noise,
+/// odometry); duration |T| / speed_forward + stop_overhead.
+class ModelMotionSource final : public MotionSource {
+ public:
+  /// `scenario` must outlive the source.
+  explicit ModelMotionSource(const Scenario& scenario) : scenario_(scenario) {}
+  void BeginTrial(int /*trial*/, const Pose2& /*true_X_VP*/, std::mt19937_64& /*rng*/) override {}
+  SourcedMotion Move(const Pose2& true_X_VP, const Control& command, std::mt19937_64& rng) override;
+
+ private:
+  const Scenario& scenario_;
+};
+
 struct ConsistencyOptions {
   /// Where the true initial pose comes from: the scenario's own uniform distribution
   /// (InitialUncertainty: nominal +- half_range), or the Gaussian prior the estimator
@@ -123,6 +166,11 @@ struct StepStatistics {
   bool in_band{false};           ///< nees_top inside the band
   double true_association_top_rate{0.0};
   Eigen::Vector3d rms{Eigen::Vector3d::Zero()};  ///< of the top component's error (m, m, rad)
+  /// Mean NEES of the top component over the trials whose top carries the true
+  /// association history (separates a covariance error from an association error);
+  /// 0 when there is none.
+  double nees_top_true_association{0.0};
+  int true_association_samples{0};
 };
 
 struct ConsistencyReport {
@@ -138,6 +186,8 @@ struct ConsistencyReport {
   double true_association_top_rate{0.0};   ///< of the trials, at the last step
   Eigen::Vector3d rms{Eigen::Vector3d::Zero()};  ///< over all steps and trials
   int lost_trials{0};                      ///< trials that ended with the track lost
+  /// Mean over steps of StepStatistics::nees_top_true_association (steps with samples).
+  double nees_true_association_mean{0.0};
 };
 
 /// Runs options.trials seeded trials (trial t uses mt19937_64(seed + t)): the
@@ -150,10 +200,17 @@ struct ConsistencyReport {
 /// ControlCovariance(execution_noise, u)) and an odometry reading with error ~ N(0,
 /// ControlCovariance(odometry_noise, u)) given to Predict with that Q_u.
 /// The true association history is "prior" followed by the label of each frame's true
-/// hypothesis; it holds the top at the end when it is the top component's label.
+/// hypothesis (any of true_hypotheses when given); it holds the top at the end when the
+/// top component's label is such a history.
 /// @throws ValidationError if the options or the scenario are invalid.
 ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOptions& estimator_options,
                                  const ConsistencyOptions& options, ObservationSource& source);
+
+/// The same with the vehicle moved by `motion` (the form above uses ModelMotionSource).
+/// A refused move leaves the truth and the filter where they were.
+ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOptions& estimator_options,
+                                 const ConsistencyOptions& options, ObservationSource& source,
+                                 MotionSource& motion);
 
 /// The report as JSON: `nees_mean`, `nees_mixture_mean`, `nees_band: [lo, hi]`,
 /// `fraction_in_band`, `true_association_top_rate`, `rms: [x_m, y_m, theta_rad]`,

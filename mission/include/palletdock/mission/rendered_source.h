@@ -1,0 +1,90 @@
+/// @file
+/// The estimator's consistency on rendered frames (issue 5): an ObservationSource that
+/// renders the simulator's frame at the true pose and runs perception on it, and a
+/// MotionSource that drives the simulator's vehicle (Reeds-Shepp controller, execution
+/// error, odometry). They plug into estimator::RunConsistency, which knows neither
+/// the simulator nor perception.
+///
+/// The true associations of a frame: the hypotheses in which every block assigned a
+/// segment gets one whose stripe samples lie mostly on that block's face or bevel in
+/// the renderer's column truth, at least two blocks being assigned
+/// (TrueAssociation with allow_missed_blocks). A block left unassigned although its
+/// face is in view (perception's "M not seen") is not a wrong association: the pose
+/// rests on the blocks it did assign, correctly. Hypotheses that differ only in a
+/// missed bevel are all true. When no hypothesis qualifies, the frame has no true
+/// association.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <random>
+
+#include "palletdock/estimator/consistency.h"
+#include "palletdock/model/scenario.h"
+#include "palletdock/perception/pipeline.h"
+#include "palletdock/sim/renderer.h"
+#include "palletdock/sim/scene.h"
+#include "palletdock/sim/vehicle.h"
+
+namespace palletdock::mission {
+
+/// Whether hypothesis `h` associates the segments of `details` with the front blocks
+/// as the renderer's `truth` says: each assigned segment's samples lie mostly on its
+/// block's face or bevel, and (unless allow_missed_blocks) every block whose face shows
+/// in at least three columns is assigned; with allow_missed_blocks at least two blocks
+/// must be assigned.
+bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetails& details,
+                     const sim::FrameTruth& truth, bool allow_missed_blocks = false);
+
+/// What the rendered source saw over all its frames.
+struct RenderedSourceCounts {
+  int frames{0};
+  int with_pose{0};          ///< frames whose observation has a pose
+  int true_offered{0};       ///< of those, a hypothesis is a true association (missed blocks allowed)
+  int true_best{0};          ///< of those, the best-ranked hypothesis is one
+  int complete_offered{0};   ///< a hypothesis is true with every block in view assigned
+  int with_prior{0};         ///< frames given the belief's region of interest
+};
+
+/// Renders each frame at the true pose and runs perception with the predicted belief's
+/// region of interest. Per trial (BeginTrial, from the trial's random stream): a new
+/// scene (pallet wear, load, distractors) and a true camera with the scenario's
+/// calibration error; per frame, the renderer's noise seed.
+class RenderedObservationSource final : public estimator::ObservationSource {
+ public:
+  /// @throws ValidationError if the scenario or the perception options are invalid.
+  explicit RenderedObservationSource(const Scenario& scenario, const perception::PerceptionOptions& options = {});
+  void BeginTrial(int trial, std::mt19937_64& rng) override;
+  estimator::SourcedObservation Observe(const estimator::FrameContext& frame, std::mt19937_64& rng) override;
+  const RenderedSourceCounts& counts() const { return counts_; }
+
+ private:
+  Scenario scenario_;
+  perception::Perception perception_;
+  std::unique_ptr<sim::Scene> scene_{};
+  std::unique_ptr<sim::Renderer> renderer_{};
+  RenderedSourceCounts counts_{};
+};
+
+/// Drives the simulator's vehicle: a trial starts with the vehicle at the world origin
+/// and the pallet at the trial's initial truth; a command is the target posture in the
+/// vehicle frame; the vehicle's own execution and odometry errors apply (their
+/// covariance is the scenario's Q_u, sim/vehicle.h); a refused command (too short,
+/// infeasible) leaves everything where it was.
+class SimVehicleMotionSource final : public estimator::MotionSource {
+ public:
+  /// @throws ValidationError if the scenario is invalid.
+  explicit SimVehicleMotionSource(const Scenario& scenario);
+  void BeginTrial(int trial, const Pose2& true_X_VP, std::mt19937_64& rng) override;
+  estimator::SourcedMotion Move(const Pose2& true_X_VP, const Control& command, std::mt19937_64& rng) override;
+  int refused() const { return refused_; }
+
+ private:
+  Scenario scenario_;
+  std::optional<sim::Vehicle> vehicle_{};
+  Pose2 X_WP_{};
+  int refused_{0};
+};
+
+}  // namespace palletdock::mission

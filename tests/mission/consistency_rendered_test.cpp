@@ -1,0 +1,99 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "palletdock/estimator/consistency.h"
+#include "palletdock/mission/rendered_source.h"
+
+namespace palletdock::mission {
+namespace {
+
+Scenario Default() { return LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/default.json"); }
+
+TEST(RenderedConsistency, TheSimulatorsVehicleIsConsistentWithTheFiltersMotionModel) {
+  // Model-sampled measurements (no decoys) and the simulator's vehicle: the only thing
+  // that differs from the estimator's own consistency test is the motion, so the NEES
+  // checks that the vehicle's odometry error matches the Q_u it reports. 200 trials:
+  // the overall mean is of 200 x 6 NEES values, its 95 % band for 3 x 200 dof is
+  // [2.67, 3.35] (conservative for a mean over correlated stops).
+  const Scenario sc = Default();
+  const MeasurementModel model = sc.MakeMeasurementModel();
+  estimator::ModelObservationSource::Options so;
+  so.decoy_probability = 0.0;
+  estimator::ModelObservationSource source(model, so);
+  SimVehicleMotionSource motion(sc);
+  estimator::ConsistencyOptions co;
+  co.trials = 200;
+  co.seed = 7;
+  const estimator::ConsistencyReport r = estimator::RunConsistency(sc, estimator::EstimatorOptions{}, co, source, motion);
+  EXPECT_EQ(motion.refused(), 0);
+  EXPECT_GE(r.nees_mean, r.nees_band[0]);
+  EXPECT_LE(r.nees_mean, r.nees_band[1]);
+  EXPECT_EQ(r.true_association_top_rate, 1.0);
+  // The vehicle did approach: the last stop is near the docking distance (execution
+  // error of a few cm at most, the filter's estimate good to about a centimetre).
+  EXPECT_NEAR(r.steps.back().distance_m, sc.docking_distance_m, 0.1);
+}
+
+TEST(RenderedConsistency, RendersEveryFrameWithTheBeliefsRoiAndIsReproducible) {
+  const Scenario sc = Default();
+  estimator::ConsistencyOptions co;
+  co.trials = 2;
+  co.steps = 3;
+  co.frames_per_step = 2;
+  co.seed = 3;
+  auto run = [&](RenderedSourceCounts* counts) {
+    RenderedObservationSource source(sc);
+    SimVehicleMotionSource motion(sc);
+    const estimator::ConsistencyReport r =
+        estimator::RunConsistency(sc, estimator::EstimatorOptions{}, co, source, motion);
+    *counts = source.counts();
+    return r;
+  };
+  RenderedSourceCounts a_counts, b_counts;
+  const estimator::ConsistencyReport a = run(&a_counts), b = run(&b_counts);
+  EXPECT_EQ(a_counts.frames, 2 * 3 * 2);
+  // The estimator starts from the prior, so every frame gets a region of interest.
+  EXPECT_EQ(a_counts.with_prior, a_counts.frames);
+  EXPECT_LE(a_counts.true_best, a_counts.true_offered);
+  EXPECT_LE(a_counts.true_offered, a_counts.with_pose);
+  ASSERT_EQ(a.steps.size(), 3u);
+  for (std::size_t k = 0; k < a.steps.size(); ++k) {
+    EXPECT_TRUE(std::isfinite(a.steps[k].nees_top));
+    EXPECT_GE(a.steps[k].nees_top, 0.0);
+    // Same seed, same frames, same filter: bit for bit.
+    EXPECT_EQ(a.steps[k].nees_top, b.steps[k].nees_top);
+    EXPECT_EQ(a.steps[k].nees_mixture, b.steps[k].nees_mixture);
+  }
+  EXPECT_EQ(a_counts.with_pose, b_counts.with_pose);
+}
+
+TEST(RenderedConsistency, TrueAssociationRejectsAShiftedAssignment) {
+  // A frame straight in front of the pallet at 2.5 m: the best hypothesis is the true
+  // association, and the same segments shifted by one block (right segment taken for
+  // the middle block, and so on) is not.
+  const Scenario sc = Default();
+  const sim::Scene scene(sc, 5);
+  const sim::Renderer renderer(scene, sim::DrawTrueCamera(sc.camera, sc.sensor_noise, 5), sc.render);
+  const perception::Perception perception(sc.camera, sc.pallet, sc.sensor_noise);
+  const Pose2 X_VP{2.5, 0.0, 0.0};
+  const sim::RenderedFrame f = renderer.Render(X_VP, 11);
+  Gaussian3 prior;
+  prior.mean = X_VP.Vector();
+  prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 0.035 * 0.035).asDiagonal();
+  perception::PerceptionDetails d;
+  const Observation obs = perception.Process(f.image, prior, &d);
+  ASSERT_TRUE(obs.HasPose()) << obs.message;
+  const PoseHypothesis& best = obs.hypotheses.front();
+  ASSERT_EQ(best.segment_of_block.size(), 3u);
+  EXPECT_TRUE(TrueAssociation(best, d, f.truth));
+  PoseHypothesis shifted = best;
+  shifted.segment_of_block = {-1, best.segment_of_block[0], best.segment_of_block[1]};
+  EXPECT_FALSE(TrueAssociation(shifted, d, f.truth));
+  PoseHypothesis hidden = best;
+  hidden.segment_of_block[1] = -1;  // the middle block's face is in view: not hidden
+  EXPECT_FALSE(TrueAssociation(hidden, d, f.truth));
+}
+
+}  // namespace
+}  // namespace palletdock::mission
