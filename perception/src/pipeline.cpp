@@ -331,7 +331,11 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       double depth = 0.0;
       for (int k = a; k <= b; ++k) depth += det.points_V[k].x();
       s.depth_m = depth / (b - a + 1);
-      s.candidate = s.Samples() >= 3 && s.width_m >= options_.min_segment_m && s.width_m <= options_.max_segment_m;
+      // A run cut by the ROI's or the image's side has an unknown width and midpoint: it
+      // cannot be matched to a block (it is neither a candidate nor counted as clutter).
+      s.truncated = s.u_left_px < det.roi.col_min + 1.5 || s.u_right_px > det.roi.col_max - 1.5;
+      s.candidate = !s.truncated && s.Samples() >= 3 && s.width_m >= options_.min_segment_m &&
+                    s.width_m <= options_.max_segment_m;
       det.segments.push_back(s);
     }
     i = j + 1;

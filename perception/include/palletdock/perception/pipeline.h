@@ -63,7 +63,8 @@ struct Segment {
   double u_right_px{0.0};
   double width_m{0.0};    ///< distance between its end points
   double depth_m{0.0};    ///< mean forward distance (vehicle x)
-  bool candidate{false};  ///< of a block's size
+  bool truncated{false};  ///< cut by the ROI's or the image's side
+  bool candidate{false};  ///< of a block's size, and not truncated
   int Samples() const { return last - first + 1; }
 };
 
