@@ -4,8 +4,11 @@
 // process must command a stop while the newest belief is older than its deadline, pick
 // up the restarted estimator without being restarted itself, and plan on the new
 // beliefs. Every wait polls with a timeout; nothing sleeps for a fixed time.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -16,6 +19,7 @@
 #include <functional>
 #include <optional>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <thread>
 #include <utility>
@@ -30,13 +34,23 @@ namespace {
 namespace v1 = palletdock::v1;
 using namespace std::chrono_literals;
 
-// A free tcp port on 127.0.0.1 (bound once by a throw-away socket, then released).
-int FreePort(zmq::context_t& context) {
-  zmq::socket_t s(context, zmq::socket_type::pull);
-  s.set(zmq::sockopt::linger, 0);
-  s.bind("tcp://127.0.0.1:*");
-  const std::string e = LastEndpoint(s);
-  return std::stoi(e.substr(e.rfind(':') + 1));
+// A free tcp port on 127.0.0.1: bound by a plain socket that is closed before this
+// returns. (A throw-away ZeroMQ socket would not do: zmq_close hands the socket to the
+// context's reaper, so its port may still accept a connection from this process's own
+// subscriber, whose handshake with it then fails.)
+int FreePort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) throw std::runtime_error("socket() failed");
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = 0;
+  socklen_t size = sizeof a;
+  const bool ok = bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
+                  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &size) == 0;
+  close(fd);
+  if (!ok) throw std::runtime_error("no free tcp port on 127.0.0.1");
+  return ntohs(a.sin_port);
 }
 
 class Process {
@@ -92,7 +106,7 @@ TEST(ServeProcesses, PlannerStopsOnAStaleBeliefAndResumesOnARestartedEstimator) 
   WriteKeyPair(client, (dir / "client").string());
 
   zmq::context_t context(1);
-  const auto tcp = [&] { return "tcp://127.0.0.1:" + std::to_string(FreePort(context)); };
+  const auto tcp = [] { return "tcp://127.0.0.1:" + std::to_string(FreePort()); };
   const std::string observations = tcp(), beliefs = tcp(), odometry = tcp(), commands = tcp(), heartbeats = tcp();
   const std::string common = "\"scenario\": \"" + std::string(PALLETDOCK_SOURCE_DIR) +
                              "/scenarios/default.json\", \"security\": {\"key\": \"service\", \"admitted\": [\"client.pub\"]},";
@@ -155,7 +169,7 @@ TEST(ServeProcesses, PlannerStopsOnAStaleBeliefAndResumesOnARestartedEstimator) 
   const auto end = std::chrono::steady_clock::now() + 10s;
   while (planner.Log().find("peer estimator restarted") == std::string::npos && std::chrono::steady_clock::now() < end)
     listener.Receive(100ms);
-  EXPECT_NE(planner.Log().find("peer estimator restarted"), std::string::npos) << planner.Log();
+  EXPECT_NE(planner.Log().find("peer estimator restarted"), std::string::npos) << planner.Log() << estimator.Log();
 
   // 4. SIGTERM stops every process cleanly (exit status 0).
   for (Process* p : {&sensing, &estimator, &planner}) {
