@@ -77,6 +77,20 @@ void AddP99(benchmark::internal::Benchmark* b) {
   b->ComputeStatistics("max", [](const std::vector<double>& v) { return *std::max_element(v.begin(), v.end()); });
 }
 
+/// One plan per repetition, R repetitions, reported as median, p99 and max.
+template <int R>
+void OnePlanPerRepetition(benchmark::internal::Benchmark* b) {
+  b->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(R)->ReportAggregatesOnly(true);
+  AddP99(b);
+}
+
+/// The counters every plan benchmark reports.
+void PlanCounters(benchmark::State& state, const Plan& p) {
+  state.counters["evaluations"] = p.evaluations;
+  state.counters["stops"] = static_cast<double>(p.spec.stops.size());
+  state.counters["p_fail"] = p.predicted_failure;
+}
+
 void BM_PlanCold(benchmark::State& state) {
   const WorldModel& w = World();
   auto policy = MakePolicy("optimised", w);
@@ -87,17 +101,10 @@ void BM_PlanCold(benchmark::State& state) {
     p = policy->MakePlan(b);
     benchmark::DoNotOptimize(p);
   }
-  state.counters["evaluations"] = p.evaluations;
-  state.counters["stops"] = static_cast<double>(p.spec.stops.size());
+  PlanCounters(state, p);
   state.counters["expected_time_s"] = p.expected_time_s;
-  state.counters["p_fail"] = p.predicted_failure;
 }
-BENCHMARK(BM_PlanCold)
-    ->Unit(benchmark::kMillisecond)
-    ->Iterations(1)
-    ->Repetitions(60)
-    ->ReportAggregatesOnly(true)
-    ->Apply(AddP99);
+BENCHMARK(BM_PlanCold)->Apply(OnePlanPerRepetition<60>);
 
 void BM_ReplanWarm(benchmark::State& state) {
   const WorldModel& w = World();
@@ -115,17 +122,10 @@ void BM_ReplanWarm(benchmark::State& state) {
     p = policy->MakePlan(at_dock);     // and the replan after the check
     benchmark::DoNotOptimize(p);
   }
-  state.counters["evaluations"] = p.evaluations;
-  state.counters["stops"] = static_cast<double>(p.spec.stops.size());
+  PlanCounters(state, p);
   state.counters["back_up"] = p.decision == Decision::kBackUp;
-  state.counters["p_fail"] = p.predicted_failure;
 }
-BENCHMARK(BM_ReplanWarm)
-    ->Unit(benchmark::kMillisecond)
-    ->Iterations(1)
-    ->Repetitions(60)
-    ->ReportAggregatesOnly(true)
-    ->Apply(AddP99);
+BENCHMARK(BM_ReplanWarm)->Apply(OnePlanPerRepetition<60>);
 
 void BM_ReplanWarmAtStop(benchmark::State& state) {
   const WorldModel& w = World();
@@ -141,15 +141,9 @@ void BM_ReplanWarmAtStop(benchmark::State& state) {
     p = policy->MakePlan(at_stop);
     benchmark::DoNotOptimize(p);
   }
-  state.counters["evaluations"] = p.evaluations;
-  state.counters["stops"] = static_cast<double>(p.spec.stops.size());
+  PlanCounters(state, p);
 }
-BENCHMARK(BM_ReplanWarmAtStop)
-    ->Unit(benchmark::kMillisecond)
-    ->Iterations(1)
-    ->Repetitions(60)
-    ->ReportAggregatesOnly(true)
-    ->Apply(AddP99);
+BENCHMARK(BM_ReplanWarmAtStop)->Apply(OnePlanPerRepetition<60>);
 
 void BM_PlanAlgorithm(benchmark::State& state) {
   const WorldModel& w = World();
@@ -165,19 +159,13 @@ void BM_PlanAlgorithm(benchmark::State& state) {
     p = policy->MakePlan(b);
     benchmark::DoNotOptimize(p);
   }
-  state.counters["evaluations"] = p.evaluations;
-  state.counters["stops"] = static_cast<double>(p.spec.stops.size());
+  PlanCounters(state, p);
   state.counters["expected_time_s"] = p.expected_time_s;
-  state.counters["p_fail"] = p.predicted_failure;
   state.counters["meets_p_r"] = p.status == PlanStatus::kOk;
 }
 BENCHMARK(BM_PlanAlgorithm)
     ->DenseRange(0, 4)
-    ->Unit(benchmark::kMillisecond)
-    ->Iterations(1)
-    ->Repetitions(10)
-    ->ReportAggregatesOnly(true)
-    ->Apply(AddP99);
+    ->Apply(OnePlanPerRepetition<10>);
 
 // The same comparison over 16 first beliefs spread over the scenario's initial
 // uncertainty (seeded): mean evaluations, expected time and predicted failure per
