@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "command_registry.h"
+#include "palletdock/mission/rendered_source.h"
 #include "palletdock/model/scenario.h"
 #include "palletdock/perception/pipeline.h"
 #include "palletdock/sim/renderer.h"
@@ -34,29 +35,6 @@ struct Options {
   double jitter_m{0.003};
   std::string json_out{};
 };
-
-// Every block assigned a segment whose columns are mostly that block's (face or
-// bevel), and every block with a face in view assigned.
-bool TrueAssignment(const PoseHypothesis& h, const perception::PerceptionDetails& d, const sim::FrameTruth& truth) {
-  for (int j = 0; j < static_cast<int>(h.segment_of_block.size()); ++j) {
-    int face_columns = 0;
-    for (const sim::ColumnTruth& c : truth.columns)
-      face_columns += c.block == j && c.label == sim::SurfaceLabel::kBlockFace;
-    const int k = h.segment_of_block[j];
-    if (k < 0) {
-      if (face_columns >= 3) return false;
-      continue;
-    }
-    const perception::Segment& s = d.segments[k];
-    int own = 0;
-    for (int i = s.first; i <= s.last; ++i) {
-      const sim::ColumnTruth& c = truth.columns[static_cast<std::size_t>(d.peaks[i].u_px)];
-      own += c.block == j && (c.label == sim::SurfaceLabel::kBlockFace || c.label == sim::SurfaceLabel::kBevel);
-    }
-    if (2 * own <= s.Samples()) return false;
-  }
-  return true;
-}
 
 double LogSlope(const std::vector<double>& x, const std::vector<double>& y) {
   double mx = 0, my = 0;
@@ -138,7 +116,7 @@ int Run(const Options& o) {
       const PoseHypothesis& h = obs.hypotheses.front();
       errors.emplace_back(h.X_VP.x - Xf.x, h.X_VP.y - Xf.y, WrapAngle(h.X_VP.theta - Xf.theta));
       reported += h.covariance.diagonal().cwiseSqrt();
-      misassociated += !TrueAssignment(h, d, frame.truth);
+      misassociated += !mission::TrueAssociation(h, d, frame.truth);
     }
     const int valid = static_cast<int>(errors.size());
     Eigen::Vector3d bias = Eigen::Vector3d::Zero(), sd = Eigen::Vector3d::Zero();

@@ -14,9 +14,9 @@ namespace palletdock {
 ValidationError::ValidationError(std::string field, const std::string& problem)
     : std::invalid_argument(field + ": " + problem), field_(std::move(field)) {}
 
-std::string FormatNumber(double v) {
+std::string FormatNumber(double v, int precision) {
   std::ostringstream os;
-  os.precision(9);
+  os.precision(precision);
   os << v;
   return os.str();
 }

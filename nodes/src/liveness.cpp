@@ -4,16 +4,13 @@
 #include <random>
 #include <sstream>
 
+#include "palletdock/model/gaussian.h"
+
 namespace palletdock::nodes {
 namespace v1 = palletdock::v1;
 
 namespace {
-std::string Num(double v) {
-  std::ostringstream os;
-  os.precision(6);
-  os << v;
-  return os.str();
-}
+std::string Num(double v) { return FormatNumber(v, 6); }
 }  // namespace
 
 const char* ToString(PeerEvent e) {

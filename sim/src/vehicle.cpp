@@ -10,12 +10,7 @@
 namespace palletdock::sim {
 namespace {
 
-std::string Num(double v) {
-  std::ostringstream os;
-  os.precision(6);
-  os << v;
-  return os.str();
-}
+std::string Num(double v) { return FormatNumber(v, 6); }
 
 bool Finite(const Pose2& p) { return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.theta); }
 

@@ -2,4 +2,4 @@
 palletdock_test(front_fit LIBS palletdock::perception)
 palletdock_test(radon LIBS palletdock::perception)
 palletdock_test(peak_estimator LIBS palletdock::perception)
-palletdock_test(rendered_frames LIBS palletdock::perception palletdock::sim)
+palletdock_test(rendered_frames LIBS palletdock::perception palletdock::sim palletdock::mission)

@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 
+#include "palletdock/mission/rendered_source.h"
 #include "palletdock/model/scenario.h"
 #include "palletdock/perception/pipeline.h"
 #include "palletdock/sim/renderer.h"
@@ -35,20 +36,10 @@ struct Rig {
         perception(s.camera, s.pallet, s.sensor_noise) {}
 };
 
-// The best hypothesis assigns each block the segment that covers its truth columns.
+// The hypothesis assigns each block it takes the segment that covers its truth
+// columns (blocks may be left out; at least two taken).
 bool AssignmentIsTrue(const PoseHypothesis& h, const PerceptionDetails& d, const sim::FrameTruth& truth) {
-  for (int j = 0; j < static_cast<int>(h.segment_of_block.size()); ++j) {
-    const int k = h.segment_of_block[j];
-    if (k < 0) continue;
-    const Segment& s = d.segments[k];
-    int own = 0;
-    for (int i = s.first; i <= s.last; ++i) {
-      const sim::ColumnTruth& c = truth.columns[static_cast<std::size_t>(d.peaks[i].u_px)];
-      own += c.block == j && (c.label == sim::SurfaceLabel::kBlockFace || c.label == sim::SurfaceLabel::kBevel);
-    }
-    if (2 * own <= s.Samples()) return false;
-  }
-  return true;
+  return mission::TrueAssociation(h, d, truth, /*allow_missed_blocks=*/true);
 }
 
 // The pose error against the reported covariance: squared Mahalanobis distance. For a

@@ -39,7 +39,7 @@ struct Gaussian3 {
 };
 
 /// A number as error messages print it (9 significant digits).
-std::string FormatNumber(double v);
+std::string FormatNumber(double v, int precision = 9);
 
 /// Checks a 3x3 covariance: finite, symmetric (relative 1e-9), positive definite (or,
 /// with `semidefinite_ok`, eigenvalues >= -1e-12 of the largest entry).
