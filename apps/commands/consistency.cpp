@@ -49,14 +49,16 @@ int Run(const Options& o) {
               "  truth %s, rendered frames + perception, the simulator's vehicle, estimator systematic=%s\n\n",
               sc.name.c_str(), o.scenario.c_str(), o.trials, static_cast<unsigned long long>(o.seed), o.steps,
               o.frames, o.truth.c_str(), estimator::ToString(eo.systematic));
-  std::printf("%4s %7s %7s | %9s %9s %9s | %17s %6s | %8s | %8s %8s %8s\n", "stop", "samples", "dist m", "NEES top",
-              "NEES mix", "top|true", "95% band (3N dof)", "inside", "true top", "rms x mm", "rms y mm", "rms th mrad");
+  std::printf("%4s %7s %7s | %9s %9s %9s | %17s %6s | %8s | %8s %8s %8s | %17s\n", "stop", "samples", "dist m",
+              "NEES top", "NEES mix", "top|true", "95% band (3N dof)", "inside", "true top", "rms x mm", "rms y mm",
+              "rms th mrad", "e2/P x   y   th");
   for (const estimator::StepStatistics& s : r.steps)
-    std::printf("%4d %7d %7.2f | %9.3f %9.3f %9.3f | %8.3f-%8.3f %6s | %8.3f | %8.2f %8.2f %8.2f\n", s.step,
-                s.samples, s.distance_m, s.nees_top, s.nees_mixture, s.nees_top_true_association, s.band[0], s.band[1],
-                s.in_band ? "yes" : "no", s.true_association_top_rate, 1e3 * s.rms.x(), 1e3 * s.rms.y(),
-                1e3 * s.rms.z());
-  std::printf("\ntop|true = NEES of the top component over the trials whose top holds the true association\n");
+    std::printf("%4d %7d %7.2f | %9.3f %9.3f %9.3f | %8.3f-%8.3f %6s | %8.3f | %8.2f %8.2f %8.2f | %5.2f %5.2f %5.2f\n",
+                s.step, s.samples, s.distance_m, s.nees_top, s.nees_mixture, s.nees_top_true_association, s.band[0],
+                s.band[1], s.in_band ? "yes" : "no", s.true_association_top_rate, 1e3 * s.rms.x(), 1e3 * s.rms.y(),
+                1e3 * s.rms.z(), s.nees_axes.x(), s.nees_axes.y(), s.nees_axes.z());
+  std::printf("\ntop|true = NEES of the top component over the trials whose top holds the true association;\n"
+              "e2/P = per axis, the mean of e_i^2 / P_ii of the top component (1 when consistent)\n");
   std::printf("\noverall: mean NEES top %.3f, mixture %.3f, top|true %.3f, band [%.3f, %.3f]; steps inside %.2f;\n"
               "  true association on top at the end %.3f (%d of %d trials); rms %.2f mm, %.2f mm, %.2f mrad;\n"
               "  %d trial(s) ended lost\n",

@@ -260,7 +260,7 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
   const int K = options.steps;
   std::vector<double> nees_top(K, 0.0), nees_mix(K, 0.0), distance(K, 0.0), top(K, 0.0), nees_true(K, 0.0);
   std::vector<int> n_true(K, 0);
-  std::vector<Eigen::Vector3d> sq_err(K, Eigen::Vector3d::Zero());
+  std::vector<Eigen::Vector3d> sq_err(K, Eigen::Vector3d::Zero()), axes(K, Eigen::Vector3d::Zero());
   ConsistencyReport report;
   report.trials = options.trials;
   int true_top_end = 0;
@@ -324,6 +324,7 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
       Eigen::Vector3d e = truth - best.gaussian.mean;
       e.z() = WrapAngle(e.z());
       sq_err[k] += e.cwiseAbs2();
+      axes[k] += e.cwiseAbs2().cwiseQuotient(best.gaussian.covariance.diagonal());
       distance[k] += truth.head<2>().norm();
       const bool true_top = IsTrueHistory(best.label, true_history);
       top[k] += true_top ? 1.0 : 0.0;
@@ -353,6 +354,7 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
     s.in_band = s.nees_top >= band[0] && s.nees_top <= band[1];
     s.true_association_top_rate = top[k] / n;
     s.rms = (sq_err[k] / n).cwiseSqrt();
+    s.nees_axes = axes[k] / n;
     s.true_association_samples = n_true[k];
     s.nees_top_true_association = n_true[k] > 0 ? nees_true[k] / n_true[k] : 0.0;
     if (n_true[k] > 0) {
@@ -396,6 +398,7 @@ std::string ConsistencyReportToJson(const ConsistencyReport& r) {
                           {"in_band", s.in_band},
                           {"true_association_top_rate", s.true_association_top_rate},
                           {"rms", vec(s.rms)},
+                          {"nees_axes", vec(s.nees_axes)},
                           {"nees_top_true_association", s.nees_top_true_association},
                           {"true_association_samples", s.true_association_samples}});
   return j.dump(2);

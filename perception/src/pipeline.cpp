@@ -6,6 +6,7 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <numbers>
 #include <numeric>
 #include <opencv2/imgproc.hpp>
 
@@ -60,6 +61,7 @@ void PerceptionOptions::Validate(const std::string& name) const {
   positive("min_segment_m", min_segment_m);
   positive("max_segment_m", max_segment_m);
   positive("width_sigma_m", width_sigma_m);
+  positive("width_sigma_px", width_sigma_px);
   positive("spacing_sigma_m", spacing_sigma_m);
   positive("gate_sigmas", gate_sigmas);
   positive("ambiguity_nats", ambiguity_nats);
@@ -68,6 +70,12 @@ void PerceptionOptions::Validate(const std::string& name) const {
     throw ValidationError(name + ".log_missing_edge",
                           "must be a log-probability <= 0 (" + std::to_string(log_missing_edge) + ")");
   positive("coplanar_sigma_m", coplanar_sigma_m);
+  positive("parallel_sigma_rad", parallel_sigma_rad);
+  if (!std::isfinite(edge_systematic_px) || edge_systematic_px < 0.0)
+    throw ValidationError(name + ".edge_systematic_px", "must be >= 0 (" + std::to_string(edge_systematic_px) + ")");
+  if (!(max_segment_m > min_segment_m))
+    throw ValidationError(name + ".max_segment_m",
+                          "must be > min_segment_m (" + std::to_string(max_segment_m) + " <= " + std::to_string(min_segment_m) + ")");
   if (!(amplitude_jump > 1.0))
     throw ValidationError(name + ".amplitude_jump", "must be > 1 (" + std::to_string(amplitude_jump) + ")");
   if (!(max_segment_m > min_segment_m))
@@ -81,6 +89,8 @@ void PerceptionOptions::Validate(const std::string& name) const {
     throw ValidationError(name + ".max_column_gap", "must be in 0..50 (" + std::to_string(max_column_gap) + ")");
   if (!std::isfinite(edge_min_strength) || edge_min_strength < 0.0)
     throw ValidationError(name + ".edge_min_strength", "must be >= 0 (" + std::to_string(edge_min_strength) + ")");
+  if (!std::isfinite(log_occluded) || log_occluded > 0.0)
+    throw ValidationError(name + ".log_occluded", "must be a log-probability <= 0 (" + std::to_string(log_occluded) + ")");
   if (!std::isfinite(log_hidden) || log_hidden > 0.0)
     throw ValidationError(name + ".log_hidden", "must be a log-probability <= 0 (" + std::to_string(log_hidden) + ")");
   if (!std::isfinite(log_missed_bevel) || log_missed_bevel > 0.0)
@@ -173,6 +183,7 @@ struct Assignment {
 
 struct Candidate {
   double geometry{0.0};
+  double rank{0.0};  // log_likelihood plus the log-density of the pose under the prior
   PoseHypothesis hypothesis;
   FrontFitResult fit;
   std::vector<StripeSample> samples;
@@ -359,43 +370,74 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     det.front = FitFrontLine(pts, covs);
   }
 
-  // 7. Association hypotheses: order-preserving assignments, gated on widths and spacings.
+  // 7. Association hypotheses: order-preserving assignments, gated on widths, spacings,
+  // coplanarity and parallelism.
   const int n_blocks = static_cast<int>(pallet_.front_blocks.size());
   // The row and edge std at the candidates' median optical depth stand for every
   // sample's and edge's in the likelihood's normalisation (the same for every
   // hypothesis of the frame).
-  double frame_row_sigma = noise_.row_sigma_px, frame_edge_sigma = noise_.edge_sigma_px;
+  double frame_edge_sigma = noise_.edge_sigma_px;
   {
     std::vector<double> xc;
     for (int k : cand)
       for (int i = det.segments[k].first; i <= det.segments[k].last; ++i) xc.push_back(camera_.OpticalDepth(det.points_V[i]));
     if (!xc.empty()) {
       std::nth_element(xc.begin(), xc.begin() + xc.size() / 2, xc.end());
-      frame_row_sigma = noise_.RowSigmaPx(xc[xc.size() / 2]);
       frame_edge_sigma = noise_.EdgeSigmaPx(xc[xc.size() / 2]);
     }
   }
-  const double log_sample = -std::log(frame_row_sigma) - 0.5 * kLog2Pi;
-  const double log_edge = -std::log(frame_edge_sigma) - 0.5 * kLog2Pi;
-  const double log_clutter = -std::log(static_cast<double>(det.roi.row_max - det.roi.row_min + 1));
+  const double edge_assoc_sigma = std::hypot(frame_edge_sigma, options_.edge_systematic_px);
   auto midpoint = [&](const Segment& s) { return 0.5 * (det.points_V[s.first] + det.points_V[s.last]); };
   std::vector<Eigen::Matrix2d> sample_cov(det.peaks.size(), Eigen::Matrix2d::Identity());
   for (int k : cand)
     for (int i = det.segments[k].first; i <= det.segments[k].last; ++i)
       sample_cov[i] = camera_.PointCovariance({det.peaks[i].u_px, det.peaks[i].v_px}, 0.0, row_sigma(i));
-  // A segment's direction to the left (towards smaller u), from its weighted line.
-  std::vector<Eigen::Vector2d> seg_dirs(det.segments.size(), Eigen::Vector2d(0.0, 1.0));
+  // Each candidate's own line over the middle half of its samples (clear of the bevels),
+  // summarised at its centroid: depth x at lateral y with its variance, and the slope
+  // dx/dy with its variance (uncorrelated there). The association compares these
+  // summaries, not the samples: every hypothesis explains every segment's samples by a
+  // line, so the per-sample terms are the same under all of them and cancel.
+  struct SegmentLine {
+    bool valid{false};
+    double y{0.0}, x{0.0}, var_x{0.0}, slope{0.0}, var_slope{0.0};
+  };
+  std::vector<SegmentLine> seg_lines(det.segments.size());
   for (int k : cand) {
+    const Segment& s = det.segments[k];
+    const int trim = s.Samples() >= 8 ? s.Samples() / 4 : 0;
     std::vector<Eigen::Vector2d> pts;
     std::vector<Eigen::Matrix2d> covs;
-    for (int i = det.segments[k].first; i <= det.segments[k].last; ++i) {
+    for (int i = s.first + trim; i <= s.last - trim; ++i) {
       pts.push_back(det.points_V[i]);
       covs.push_back(sample_cov[i]);
     }
     const FrontLine fl = FitFrontLine(pts, covs);
-    if (fl.valid) seg_dirs[k] = Eigen::Vector2d(fl.slope, 1.0).normalized();
+    if (!fl.valid || !(fl.covariance(1, 1) > 0.0)) continue;
+    SegmentLine& l = seg_lines[k];
+    const Eigen::Matrix2d& C = fl.covariance;
+    l.valid = true;
+    l.y = -C(0, 1) / C(1, 1);
+    l.x = fl.distance_m + fl.slope * l.y;
+    l.var_x = std::max(C(0, 0) - C(0, 1) * C(0, 1) / C(1, 1), 1e-12);
+    l.slope = fl.slope;
+    l.var_slope = C(1, 1);
   }
-  auto seg_dir = [&](const Segment& s) { return seg_dirs[static_cast<std::size_t>(&s - det.segments.data())]; };
+  // What an unassigned segment's width, place and direction are under the clutter
+  // alternative: uniform over the candidate widths, the ROI's lateral and depth spans
+  // at the segments' depth, and the directions.
+  double lateral_span_m = 1.0, depth_span_m = 1.0;
+  {
+    double depth = 0.0;
+    for (int k : cand) depth += det.segments[k].depth_m;
+    depth /= static_cast<double>(cand.size());
+    lateral_span_m = std::max(0.1, (det.roi.col_max - det.roi.col_min + 1) * depth / cp.focal_px);
+    const auto near = camera_.Triangulate({cp.cx_px, static_cast<double>(det.roi.row_max)});
+    const auto far = camera_.Triangulate({cp.cx_px, static_cast<double>(det.roi.row_min)});
+    if (near && far) depth_span_m = std::max(0.1, std::abs(far->x() - near->x()));
+  }
+  const double log_width_clutter = -std::log(options_.max_segment_m - options_.min_segment_m);
+  const double log_place_clutter = -std::log(lateral_span_m) - std::log(depth_span_m) - std::log(std::numbers::pi);
+  auto log_normal = [](double r, double sigma) { return -0.5 * r * r / (sigma * sigma) - std::log(sigma) - 0.5 * kLog2Pi; };
   std::vector<Assignment> assignments;
   std::vector<int> current(n_blocks, -1);
   std::function<void(int, int)> enumerate = [&](int block, int next_cand) {
@@ -407,56 +449,46 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         if (current[j] < 0) continue;
         ++assigned;
         const Segment& s = det.segments[current[j]];
-        // A segment spans the flat face, with or without its bevels.
+        // A segment spans the flat face, with or without its bevels: a flat density over
+        // that range with Gaussian shoulders, against the clutter's uniform width.
         const Block& bj = pallet_.front_blocks[j];
         const double lo = bj.width_m - 2.0 * bj.bevel_m, hi = bj.width_m;
-        const double rw =
-            (s.width_m < lo ? s.width_m - lo : (s.width_m > hi ? s.width_m - hi : 0.0)) / options_.width_sigma_m;
+        // The width's std: the block's own variation, and the ends' pixel footprint.
+        const double sw = std::hypot(options_.width_sigma_m, options_.width_sigma_px * s.depth_m / cp.focal_px);
+        const double rw = (s.width_m < lo ? s.width_m - lo : (s.width_m > hi ? s.width_m - hi : 0.0)) / sw;
         if (std::abs(rw) > options_.gate_sigmas) return;
-        a.geometry += -0.5 * rw * rw;
-        a.prescore += s.Samples() * (log_sample - log_clutter);
+        a.geometry +=
+            -0.5 * rw * rw - std::log(hi - lo + std::sqrt(2.0 * std::numbers::pi) * sw) - log_width_clutter;
         if (prev >= 0) {
-          // Coplanar: the front faces lie on one line (the rows behind are 0.5 m deeper).
+          // Placed as a block beside its neighbour instead of anywhere: the spacing of the
+          // midpoints, and the two lines' coplanarity and parallelism with the variances
+          // of their summaries plus the systematic terms.
           const Segment& sp = det.segments[current[prev]];
-          const Eigen::Vector2d dir = (0.5 * (seg_dir(s) + seg_dir(sp))).normalized();
-          const Eigen::Vector2d dm = midpoint(s) - midpoint(sp);
-          const double rc = (dir.x() * dm.y() - dir.y() * dm.x()) / options_.coplanar_sigma_m;
-          if (std::abs(rc) > options_.gate_sigmas) return;
-          a.geometry += -0.5 * rc * rc;
-          const double d = (midpoint(s) - midpoint(det.segments[current[prev]])).norm();
-          const double rs = (d - std::abs(pallet_.front_blocks[j].center_y_m - pallet_.front_blocks[prev].center_y_m)) /
-                            options_.spacing_sigma_m;
-          if (std::abs(rs) > options_.gate_sigmas) return;
-          a.geometry += -0.5 * rs * rs;
+          const SegmentLine& l = seg_lines[current[j]];
+          const SegmentLine& lp = seg_lines[current[prev]];
+          if (!l.valid || !lp.valid) return;
+          const double d = (midpoint(s) - midpoint(sp)).norm();
+          const double rs = d - std::abs(bj.center_y_m - pallet_.front_blocks[prev].center_y_m);
+          if (std::abs(rs) > options_.gate_sigmas * options_.spacing_sigma_m) return;
+          const double w = 1.0 / l.var_slope, wp = 1.0 / lp.var_slope;
+          const double slope = (w * l.slope + wp * lp.slope) / (w + wp);
+          const double dy = l.y - lp.y;
+          const double rc = (l.x - lp.x) - slope * dy;
+          const double sc = std::sqrt(l.var_x + lp.var_x + dy * dy / (w + wp) +
+                                      options_.coplanar_sigma_m * options_.coplanar_sigma_m);
+          if (std::abs(rc) > options_.gate_sigmas * sc) return;
+          const double ra = std::atan(l.slope) - std::atan(lp.slope);
+          const double sa = std::sqrt(l.var_slope / std::pow(1.0 + l.slope * l.slope, 2) +
+                                      lp.var_slope / std::pow(1.0 + lp.slope * lp.slope, 2) +
+                                      options_.parallel_sigma_rad * options_.parallel_sigma_rad);
+          if (std::abs(ra) > options_.gate_sigmas * sa) return;
+          a.geometry += log_normal(rs, options_.spacing_sigma_m) + log_normal(rc, sc) + log_normal(ra, sa) -
+                        log_place_clutter;
         }
         prev = j;
       }
       if (assigned == 0) return;
-      a.prescore += a.geometry + (n_blocks - assigned) * options_.log_hidden;
-      // All assigned faces on one line: the weighted line's robust chi-square over their
-      // samples (each capped at 9, so a stray sample cannot dominate).
-      if (assigned >= 2) {
-        std::vector<Eigen::Vector2d> pts;
-        std::vector<Eigen::Matrix2d> covs;
-        for (int j = 0; j < n_blocks; ++j) {
-          if (current[j] < 0) continue;
-          const Segment& s = det.segments[current[j]];
-          const double trim = 0.25 * s.Samples();  // the middle half: clear of the bevels
-          for (int i = s.first + static_cast<int>(trim); i <= s.last - static_cast<int>(trim); ++i) {
-            pts.push_back(det.points_V[i]);
-            covs.push_back(sample_cov[i]);
-          }
-        }
-        const FrontLine fl = FitFrontLine(pts, covs);
-        if (fl.valid) {
-          double chi2 = 0.0;
-          for (std::size_t i = 0; i < pts.size(); ++i) {
-            const double r = pts[i].x() - (fl.distance_m + fl.slope * pts[i].y());
-            chi2 += std::min(9.0, r * r / covs[i](0, 0));
-          }
-          a.prescore += -0.5 * chi2 * 2.0;  // the middle half stands for the whole segment
-        }
-      }
+      a.prescore = a.geometry + (n_blocks - assigned) * options_.log_hidden;
       assignments.push_back(a);
       return;
     }
@@ -520,27 +552,49 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
                                           [&](const EdgeFeature& e) { return e.block == block && e.side == side; }));
   };
   auto log_likelihood = [&](const Candidate& c) {
-    double ll = -c.fit.cost + c.fit.samples_used * log_sample + c.fit.edges_used * log_edge + c.geometry;
+    // Relative to every candidate segment being clutter: the association's geometry,
+    // and each edge the fit used at its residual under the fitted pose against lying
+    // anywhere in its gate. The residual's std here adds a systematic part to the edge
+    // noise: edges of blocks far apart disagree with one rigid pose by a few tenths of a
+    // pixel, which would otherwise count against every block a hypothesis adds.
+    double ll = c.geometry;
+    for (const EdgeFeature& e : c.edges) {
+      const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, c.fit.block_widths_m, e.kind);
+      ll += std::isfinite(r) ? log_normal(r, edge_assoc_sigma) + std::log(2.0 * options_.edge_gate_px) : 0.0;
+    }
     // An assigned block's side without any image edge where the hypothesis puts one.
     for (int j = 0; j < n_blocks; ++j)
       if (c.hypothesis.segment_of_block[j] >= 0)
         for (int side = 0; side < 2; ++side)
           if (side_edges(c.edges, j, side) == 0) ll += options_.log_missing_edge;
-    for (int k : cand)
-      if (std::find(c.hypothesis.segment_of_block.begin(), c.hypothesis.segment_of_block.end(), k) ==
-          c.hypothesis.segment_of_block.end())
-        ll += det.segments[k].Samples() * log_clutter;
     for (int j = 0; j < n_blocks; ++j) {
       if (c.hypothesis.segment_of_block[j] >= 0) continue;
-      // A block left unassigned costs log_hidden only if it would be in the image.
+      // A block left unassigned costs only if it would be in the image: log_occluded
+      // when most of its columns see a surface nearer than its face (a load or an
+      // object in front), log_hidden when not.
       const Block& b = pallet_.front_blocks[j];
       const auto ur = camera_.Project(c.fit.X_VP.TransformPoint({0.0, b.center_y_m - 0.5 * b.width_m}));
       const auto ul = camera_.Project(c.fit.X_VP.TransformPoint({0.0, b.center_y_m + 0.5 * b.width_m}));
-      if (ur && ul && camera_.InImage(*ur) && camera_.InImage(*ul)) ll += options_.log_hidden;
+      if (!(ur && ul && camera_.InImage(*ur) && camera_.InImage(*ul))) continue;
+      const double u_lo = std::min(ur->x(), ul->x()), u_hi = std::max(ur->x(), ul->x());
+      const double face_x = c.fit.X_VP.TransformPoint({0.0, b.center_y_m}).x();
+      int nearer = 0;
+      for (std::size_t i = 0; i < det.peaks.size(); ++i)
+        if (det.peaks[i].u_px >= u_lo && det.peaks[i].u_px <= u_hi && det.points_V[i].x() < face_x - options_.range_jump_m)
+          ++nearer;
+      ll += 2 * nearer > u_hi - u_lo ? options_.log_occluded : options_.log_hidden;
     }
     for (const EdgeFeature& e : c.edges)
       if (e.kind == EdgeKind::kFlatEnd && side_edges(c.edges, e.block, e.side) == 1) ll += options_.log_missed_bevel;
     return ll;
+  };
+  // The pose's log-density under the prior (its covariance plus the fit's), for ranking.
+  auto log_prior = [&](const Candidate& c) {
+    if (!prior) return 0.0;
+    Gaussian3 g = *prior;
+    g.covariance += c.fit.covariance;
+    const double d2 = g.Mahalanobis2(c.fit.X_VP.Vector());
+    return -0.5 * d2 - 0.5 * std::log(g.covariance.determinant());
   };
   auto label = [&](const std::vector<int>& seg_of_block, const std::vector<EdgeFeature>& edges) {
     std::string l, hidden;
@@ -707,6 +761,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     }
     c.hypothesis.label = label(a.segment_of_block, c.edges);
     c.hypothesis.log_likelihood = log_likelihood(c);
+    c.rank = c.hypothesis.log_likelihood + log_prior(c);
     fitted.push_back(std::move(c));
   }
   if (fitted.empty()) {
@@ -714,9 +769,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     return finish(unobservable ? ObservationStatus::kUnobservable : ObservationStatus::kTooFewPoints,
                   "no hypothesis could be fitted: " + failures.front());
   }
-  std::sort(fitted.begin(), fitted.end(), [](const Candidate& a, const Candidate& b) {
-    return a.hypothesis.log_likelihood > b.hypothesis.log_likelihood;
-  });
+  std::sort(fitted.begin(), fitted.end(), [](const Candidate& a, const Candidate& b) { return a.rank > b.rank; });
 
   // Missed bevels: for the best assignment, each edge read as the flat face's end
   // instead where that reading is plausible at the fitted pose; greedily, so that
@@ -745,6 +798,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         if (c.fit.status != FrontFitStatus::kOk) continue;
         c.hypothesis.label = label(c.hypothesis.segment_of_block, c.edges);
         c.hypothesis.log_likelihood = log_likelihood(c);
+        c.rank = c.hypothesis.log_likelihood + log_prior(c);
         if (c.hypothesis.log_likelihood > base.hypothesis.log_likelihood &&
             (!improved || c.hypothesis.log_likelihood > best_variant.hypothesis.log_likelihood)) {
           improved = true;
@@ -757,9 +811,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       base = best_variant;
       tried[best_k] = true;
     }
-    std::sort(fitted.begin(), fitted.end(), [](const Candidate& a, const Candidate& b) {
-      return a.hypothesis.log_likelihood > b.hypothesis.log_likelihood;
-    });
+    std::sort(fitted.begin(), fitted.end(), [](const Candidate& a, const Candidate& b) { return a.rank > b.rank; });
     // The same reading reached along two paths is one hypothesis.
     fitted.erase(
         std::unique(fitted.begin(), fitted.end(),
@@ -783,8 +835,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
                     std::to_string(fitted.front().fit.samples_used) + " samples, " +
                     std::to_string(fitted.front().fit.edges_used) + " edges)";
   if (obs.hypotheses.size() > 1) {
-    const double lead = h0.log_likelihood - obs.hypotheses[1].log_likelihood;
-    msg += ", ahead of '" + obs.hypotheses[1].label + "' by " + Fmt(lead, 1) + " nats";
+    const double lead = fitted[0].rank - fitted[1].rank;
+    msg += ", ahead of '" + obs.hypotheses[1].label + "' by " + Fmt(lead, 1) + " nats" + (prior ? " with the prior" : "");
     if (lead < options_.ambiguity_nats) return finish(ObservationStatus::kAmbiguous, msg);
   }
   return finish(ObservationStatus::kOk, msg);

@@ -425,8 +425,20 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
   for (const Column& col : columns) {
     double off = std::numeric_limits<double>::quiet_NaN();
     if (options.estimator == PeakEstimator::kCentreOfGravityWide) {
-      // Unbiased on a clipped symmetric profile as well.
-      off = WideCentreOfGravity(col.prof, col.n, col.i0, cog_w);
+      // On a clipped profile the brightest pixel is the plateau's first: centre the window
+      // on the plateau and widen it by the plateau's half length, so that it stays
+      // symmetric about the stripe (a window hanging off one end biases the row by up to
+      // half the plateau, by an amount that changes with the brightness along a face).
+      int centre = col.i0, w = cog_w;
+      if (col.saturated) {
+        int l = col.i0, r = col.i0;
+        while (l > 0 && col.red[l - 1] == 255) --l;
+        while (r < col.n - 1 && col.red[r + 1] == 255) ++r;
+        centre = (l + r) / 2;
+        w = cog_w + (r - l + 1) / 2;
+      }
+      off = WideCentreOfGravity(col.prof, col.n, centre, w);
+      if (std::isfinite(off)) off += centre - col.i0;
     } else if (col.saturated) {
       // A clipped profile keeps its symmetric flanks: the Blais-Rioux zero crossing (over
       // +-2 px) still finds its centre; the plateau's centre only when that fails.

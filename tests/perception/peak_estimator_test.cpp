@@ -6,6 +6,9 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <vector>
+
+#include <opencv2/core.hpp>
 
 #include "palletdock/perception/stripe.h"
 
@@ -91,6 +94,46 @@ TEST(PeakEstimator, ReturnsNaNAtTheProfileBorder) {
     EXPECT_GT(off, 0.05) << ToString(e);
     EXPECT_LT(off, 0.5) << ToString(e);
   }
+}
+
+
+// A stripe bright enough to clip over a plateau of several rows, its centre drifting
+// down across the columns: the wide centre of gravity must stay centred on the plateau
+// (centred on the first clipped pixel, its window hung off the plateau's end and biased
+// the row by up to half the plateau, by an amount that followed the brightness).
+TEST(PeakEstimator, SaturatedPlateauKeepsItsCentre) {
+  const int rows = 80, cols = 240;
+  cv::Mat bgr(rows, cols, CV_8UC3, cv::Scalar(20, 20, 20));
+  const double sigma = 1.2;
+  std::vector<double> truth(cols);
+  for (int u = 0; u < cols; ++u) {
+    truth[u] = 38.0 + 0.013 * u;                // 3.1 px of drift over the image
+    const double amplitude = 600.0 + 6.0 * u;   // plateaus of about 3 to 5 clipped rows
+    for (int v = 0; v < rows; ++v) {
+      const double a = (v - 0.5 - truth[u]) / (std::sqrt(2.0) * sigma), b = (v + 0.5 - truth[u]) / (std::sqrt(2.0) * sigma);
+      const double value = amplitude * sigma * std::sqrt(3.14159265358979323846 / 2.0) * (std::erf(b) - std::erf(a));
+      bgr.at<cv::Vec3b>(v, u)[2] = static_cast<std::uint8_t>(std::clamp(std::round(20.0 + value), 0.0, 255.0));
+    }
+  }
+  Roi roi{0, cols - 1, 10, rows - 11};
+  StripeLine line;
+  line.found = true;
+  line.angle_rad = std::atan(0.013);
+  line.u0_px = 0.0;
+  line.v0_px = 0.0;
+  line.rho_px = 38.0 * std::cos(line.angle_rad);
+  ASSERT_NEAR(line.RowAt(100.0), truth[100], 1e-6);
+  const std::vector<StripePeak> peaks = FindStripePeaks(bgr, roi, {line}, PeakOptions{});
+  ASSERT_GT(peaks.size(), static_cast<std::size_t>(cols * 9 / 10));
+  int saturated = 0;
+  double worst = 0.0;
+  for (const StripePeak& p : peaks) {
+    saturated += p.saturated;
+    worst = std::max(worst, std::abs(p.v_px - truth[static_cast<int>(p.u_px)]));
+  }
+  EXPECT_EQ(saturated, static_cast<int>(peaks.size()));
+  // Noise-free and symmetric: only the window's pixel quantisation remains.
+  EXPECT_LT(worst, 0.1);
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 #include <random>
 
+#include "palletdock/mission/mission.h"
 #include "palletdock/mission/rendered_source.h"
 #include "palletdock/model/scenario.h"
 #include "palletdock/perception/pipeline.h"
@@ -217,6 +218,25 @@ TEST(RenderedFrames, RedDistractorBesideThePalletIsNotTakenForABlock) {
   ASSERT_TRUE(o.HasPose()) << o.message;
   EXPECT_TRUE(AssignmentIsTrue(o.hypotheses.front(), d, f.truth)) << o.hypotheses.front().label;
   EXPECT_LT(Nees(o.hypotheses.front(), truth), 16.3 * 1.25 * 1.25);
+}
+
+// Study trial 450 of the default scenario: a red distractor at a block's spacing left
+// of the pallet, wider than a block, and the pallet turned by 11 deg at 3.9 m. Scored
+// per sample, the hypothesis that took the distractor for the left block (and left the
+// right block's fewer samples unexplained) won, and the docking missed by 0.37 m.
+TEST(RenderedFrames, DistractorAtABlocksSpacingDoesNotShiftThePallet) {
+  const Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/default.json");
+  const mission::Trial trial(s, 450);
+  const Pose2 truth = trial.vehicle.TrueRelativePose(trial.X_WP);
+  const sim::RenderedFrame f = trial.renderer.Render(truth, mission::TrialFrameSeed(450, 0));
+  const Perception perception(s.camera, s.pallet, s.sensor_noise);
+  PerceptionDetails d;
+  const Observation o = perception.Process(f.image, s.initial.Prior(), &d);
+  ASSERT_TRUE(o.HasPose()) << o.message;
+  const PoseHypothesis& h = o.hypotheses.front();
+  EXPECT_TRUE(AssignmentIsTrue(h, d, f.truth)) << h.label;
+  // The calibration error is on here: allow its few millimetres beside the random std.
+  EXPECT_NEAR(h.X_VP.y, truth.y, 0.02) << h.label;
 }
 
 TEST(RenderedFrames, SaturatedStripeStillGivesAGoodPose) {

@@ -166,6 +166,9 @@ struct StepStatistics {
   bool in_band{false};           ///< nees_top inside the band
   double true_association_top_rate{0.0};
   Eigen::Vector3d rms{Eigen::Vector3d::Zero()};  ///< of the top component's error (m, m, rad)
+  /// Per axis, the mean of e_i^2 / P_ii of the top component (each 1 when consistent):
+  /// with the NEES, tells a wrong variance from a wrong correlation.
+  Eigen::Vector3d nees_axes{Eigen::Vector3d::Zero()};
   /// Mean NEES of the top component over the trials whose top carries the true
   /// association history (separates a covariance error from an association error);
   /// 0 when there is none.

@@ -11,14 +11,27 @@
 /// order-preserving assignment of candidate segments to the blocks, hidden blocks allowed, plus missed bevels); a fit
 /// per hypothesis; the hypotheses ranked by log-likelihood.
 ///
-/// Log-likelihood of a hypothesis (the same data under every hypothesis, so they compare):
-///   sum over fitted samples and edges of log N(r; 0, sigma)   (robustified: -rho(r^2)/2)
-/// + log_clutter per sample of a candidate segment left unassigned
-/// + log_hidden per block left unassigned although it would be in the image
+/// Log-likelihood of a hypothesis, relative to every candidate segment being clutter (the
+/// same data under every hypothesis, so they compare). Each hypothesis explains every
+/// segment's samples by a line, so the per-sample terms cancel and the comparison is
+/// between the segments' summaries (each one's line at its centroid, with covariance):
+///   for each assigned segment: log p(width | its block) - log p(width | clutter)
+///     (flat over the face with or without bevels, Gaussian shoulders; clutter uniform
+///     over the candidate widths)
+/// + for each assigned segment after the first: log N of its spacing from its neighbour,
+///   of its centroid's offset from the neighbour's line (coplanarity) and of the angle
+///   between the two lines (parallelism), against a clutter segment placed uniformly
+///   over the ROI's lateral and depth spans and directions
+/// + for each edge the fit used: log N(r; sqrt(edge sigma^2 + edge_systematic_px^2))
+///   against lying anywhere in its gate
+/// + log_hidden per block left unassigned although it would be in the image, or
+///   log_occluded when a nearer surface covers most of its columns
 /// + log_missed_bevel per block side whose only edge is the flat face's end
-/// + log_missing_edge per assigned block side without an image edge
-/// + the association's geometry: -r^2/2 for each segment width (against its block's,
-///   bevels in or out), each neighbour spacing and each neighbour's coplanarity.
+/// + log_missing_edge per assigned block side without an image edge.
+/// The first assigned segment's place is the pose itself: the estimator scores it
+/// against its prediction. Hypotheses are ranked by this log-likelihood plus, when a
+/// prior is given, the log-density of their pose under it; log_likelihood itself never
+/// contains the prior, so that the estimator does not count it twice.
 #pragma once
 
 #include <Eigen/Core>
@@ -85,14 +98,23 @@ struct PerceptionOptions {
   double min_segment_m{0.03};  ///< shorter segments cannot be a block's face
   double max_segment_m{0.25};
   double edge_min_strength{60.0};  ///< of the summed gradient (DN x rows)
-  double width_sigma_m{0.012};     ///< a segment's width about its block's width
+  /// A segment's width about its block's: this (wear, bevels) and width_sigma_px of the
+  /// ends' footprint at the segment's depth, in quadrature.
+  double width_sigma_m{0.005};
+  double width_sigma_px{1.5};
   double spacing_sigma_m{0.015};   ///< a segment midpoint's distance to another about theirs
-  double coplanar_sigma_m{0.04};   ///< a segment midpoint's offset from its neighbour's front line
+  /// The systematic part of a segment's offset from its neighbour's line (saturation,
+  /// calibration), added to the variance of the two lines' summaries.
+  double coplanar_sigma_m{0.005};
+  double parallel_sigma_rad{0.02};  ///< the same for the angle between the two lines
   double gate_sigmas{4.0};
-  double log_hidden{-4.6};        ///< log P(a block in view is hidden)
+  double log_hidden{-4.6};        ///< log P(a block in view is not seen, nothing in front of it)
+  double log_occluded{-0.5};      ///< log P(a block in view is not seen behind a nearer surface)
   double log_missed_bevel{-0.7};  ///< log P(a bevel's outer edge is not found) (a dark bevel often is not)
   double log_missing_edge{-2.0};  ///< log P(no image edge at an assigned block's side)
   double edge_gate_px{1.5};       ///< an image edge is associated within this of its prediction
+  /// Added in quadrature to the edge noise when an edge's residual scores its hypothesis.
+  double edge_systematic_px{0.5};
   int max_hypotheses{6};          ///< fitted association hypotheses (before bevel variants)
   double plausible_nats{30.0};    ///< hypotheses further below the best are not fitted
   double ambiguity_nats{2.3};     ///< best less than this above the second: ambiguous
