@@ -145,6 +145,16 @@ TEST(ServeProcesses, PlannerStopsOnAStaleBeliefAndResumesOnARestartedEstimator) 
   // 1. The three processes find each other: the planner plans on beliefs of frames.
   const std::optional<v1::PostureCommand> first = wait_for(planned, 60s);
   ASSERT_TRUE(first) << "no plan from the planner process\n" << planner.Log() << estimator.Log() << sensing.Log();
+  // The planner must have seen this estimator's heartbeat before it dies, or the new
+  // process's heartbeat is its first sight of an estimator, not a restart (under load the
+  // first plan can come before the first heartbeat).
+  {
+    const auto seen_by = std::chrono::steady_clock::now() + 20s;
+    while (planner.Log().find("peer estimator first_seen") == std::string::npos &&
+           std::chrono::steady_clock::now() < seen_by)
+      listener.Receive(100ms);
+    ASSERT_NE(planner.Log().find("peer estimator first_seen"), std::string::npos) << planner.Log();
+  }
 
   // 2. The estimator dies: the newest belief gets older than the deadline and the
   // planner commands a stop that says why.
