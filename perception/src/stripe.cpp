@@ -243,17 +243,22 @@ namespace {
 double At(const float* f, int i) { return std::max(0.0, static_cast<double>(f[i])); }
 }  // namespace
 
-double WideCentreOfGravity(const float* f, int size, int i0, int w) {
+double CentreOfGravityOver(const float* f, int size, int lo, int hi) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  if (w < 1 || i0 - w - 1 < 0 || i0 + w + 1 >= size) return nan;
-  const double bg = 0.5 * (At(f, i0 - w - 1) + At(f, i0 + w + 1));
+  if (hi <= lo || lo - 1 < 0 || hi + 1 >= size) return nan;
+  const double bg = 0.5 * (At(f, lo - 1) + At(f, hi + 1));
   double sw = 0.0, swx = 0.0;
-  for (int t = -w; t <= w; ++t) {
-    const double v = std::max(0.0, At(f, i0 + t) - bg);
+  for (int i = lo; i <= hi; ++i) {
+    const double v = std::max(0.0, At(f, i) - bg);
     sw += v;
-    swx += v * t;
+    swx += v * i;
   }
   return sw > 0.0 ? swx / sw : nan;
+}
+
+double WideCentreOfGravity(const float* f, int size, int i0, int w) {
+  if (w < 1) return std::numeric_limits<double>::quiet_NaN();
+  return CentreOfGravityOver(f, size, i0 - w, i0 + w) - i0;
 }
 
 double HalfMaximumWidth(const float* f, int size, int i0) {
@@ -429,16 +434,14 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
       // on the plateau and widen it by the plateau's half length, so that it stays
       // symmetric about the stripe (a window hanging off one end biases the row by up to
       // half the plateau, by an amount that changes with the brightness along a face).
-      int centre = col.i0, w = cog_w;
       if (col.saturated) {
         int l = col.i0, r = col.i0;
         while (l > 0 && col.red[l - 1] == 255) --l;
         while (r < col.n - 1 && col.red[r + 1] == 255) ++r;
-        centre = (l + r) / 2;
-        w = cog_w + (r - l + 1) / 2;
+        off = CentreOfGravityOver(col.prof, col.n, l - cog_w, r + cog_w) - col.i0;
+      } else {
+        off = WideCentreOfGravity(col.prof, col.n, col.i0, cog_w);
       }
-      off = WideCentreOfGravity(col.prof, col.n, centre, w);
-      if (std::isfinite(off)) off += centre - col.i0;
     } else if (col.saturated) {
       // A clipped profile keeps its symmetric flanks: the Blais-Rioux zero crossing (over
       // +-2 px) still finds its centre; the plateau's centre only when that fails.

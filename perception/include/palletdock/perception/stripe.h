@@ -114,6 +114,11 @@ double PeakOffset(const float* profile, int size, int i0, PeakEstimator estimato
 /// window leaves the profile or nothing is above the background.
 double WideCentreOfGravity(const float* profile, int size, int i0, int w);
 
+/// The centre of gravity over profile[lo .. hi] above the mean of the two pixels at
+/// lo - 1 and hi + 1, as an index; NaN as above. A clipped profile's window is its
+/// plateau widened by w each side, symmetric about the plateau's centre.
+double CentreOfGravityOver(const float* profile, int size, int lo, int hi);
+
 /// The profile's full width at half maximum above its background (the mean of the
 /// minima left and right of i0), linearly interpolated at the two crossings; NaN if a
 /// crossing is outside the profile.
