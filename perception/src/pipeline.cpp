@@ -387,6 +387,10 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     }
   }
   const double edge_assoc_sigma = std::hypot(frame_edge_sigma, options_.edge_systematic_px);
+  // An image edge is associated within this of its prediction: edge_gate_px, or 2.5 edge
+  // stds where the edges are noisier than that (a gate narrower than the noise turns
+  // found edges into missing ones, and makes every found edge count against its block).
+  const double edge_gate = std::max(options_.edge_gate_px, 2.5 * frame_edge_sigma);
   auto midpoint = [&](const Segment& s) { return 0.5 * (det.points_V[s.first] + det.points_V[s.last]); };
   std::vector<Eigen::Matrix2d> sample_cov(det.peaks.size(), Eigen::Matrix2d::Identity());
   for (int k : cand)
@@ -560,7 +564,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     double ll = c.geometry;
     for (const EdgeFeature& e : c.edges) {
       const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, c.fit.block_widths_m, e.kind);
-      ll += std::isfinite(r) ? log_normal(r, edge_assoc_sigma) + std::log(2.0 * options_.edge_gate_px) : 0.0;
+      ll += std::isfinite(r) ? log_normal(r, edge_assoc_sigma) + std::log(2.0 * edge_gate) : 0.0;
     }
     // An assigned block's side without any image edge where the hypothesis puts one.
     for (int j = 0; j < n_blocks; ++j)
@@ -577,11 +581,16 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       const auto ul = camera_.Project(c.fit.X_VP.TransformPoint({0.0, b.center_y_m + 0.5 * b.width_m}));
       if (!(ur && ul && camera_.InImage(*ur) && camera_.InImage(*ul))) continue;
       const double u_lo = std::min(ur->x(), ul->x()), u_hi = std::max(ur->x(), ul->x());
+      // Nearer by the jump threshold and by three stds of the face's predicted depth (a
+      // pose from one block can put the others' faces centimetres off; their own
+      // surfaces are then not occluders).
       const double face_x = c.fit.X_VP.TransformPoint({0.0, b.center_y_m}).x();
+      const Eigen::RowVector3d J(1.0, 0.0, -std::cos(c.fit.X_VP.theta) * b.center_y_m);
+      const double margin =
+          options_.range_jump_m + 3.0 * std::sqrt(std::max(0.0, (J * c.fit.covariance * J.transpose())(0, 0)));
       int nearer = 0;
       for (std::size_t i = 0; i < det.peaks.size(); ++i)
-        if (det.peaks[i].u_px >= u_lo && det.peaks[i].u_px <= u_hi && det.points_V[i].x() < face_x - options_.range_jump_m)
-          ++nearer;
+        if (det.peaks[i].u_px >= u_lo && det.peaks[i].u_px <= u_hi && det.points_V[i].x() < face_x - margin) ++nearer;
       ll += 2 * nearer > u_hi - u_lo ? options_.log_occluded : options_.log_hidden;
     }
     for (const EdgeFeature& e : c.edges)
@@ -725,7 +734,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       }
       const double m_per_px = camera_.OpticalDepth(start.Translation()) / cp.focal_px;
       const double max_shift = 1.5 * bevel_px * m_per_px;
-      const double gate2 = options_.edge_gate_px * options_.edge_gate_px;
+      const double gate2 = edge_gate * edge_gate;
       double best_score = std::numeric_limits<double>::infinity();
       for (double shift = -max_shift; shift <= max_shift + 1e-12; shift += 0.25 * m_per_px) {
         const Pose2 X{start.x - std::sin(start.theta) * shift, start.y + std::cos(start.theta) * shift, start.theta};
@@ -745,11 +754,11 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         }
       }
     }
-    c.edges = associate_edges(a.segment_of_block, start_shifted, c.fit.block_widths_m, 2.0 * options_.edge_gate_px);
+    c.edges = associate_edges(a.segment_of_block, start_shifted, c.fit.block_widths_m, 2.0 * edge_gate);
     run_fit(c, start_shifted);
     if (c.fit.status == FrontFitStatus::kOk) {
       std::vector<EdgeFeature> again =
-          associate_edges(a.segment_of_block, c.fit.X_VP, c.fit.block_widths_m, options_.edge_gate_px);
+          associate_edges(a.segment_of_block, c.fit.X_VP, c.fit.block_widths_m, edge_gate);
       if (again.size() >= 2) {
         c.edges = std::move(again);
         run_fit(c, c.fit.X_VP);
