@@ -2,6 +2,7 @@
 // of the pallet at known poses over the working range, runs perception on each, and
 // compares the best hypothesis' errors with the measurement model, the Cramer-Rao
 // bound and the covariance perception itself reported; then fits std ~ range^k.
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 #include <algorithm>
 #include <chrono>
@@ -67,9 +68,9 @@ int Run(const Options& o) {
       s.name.c_str(), o.scenario.c_str(), o.frames, o.lateral_m, o.yaw_deg, static_cast<unsigned long long>(o.seed),
       o.roi.c_str(), 1e3 * o.jitter_m, o.calibration_error ? "on" : "off");
   std::printf("  std/crlb and reported/std per component; mm for x and y, mrad for theta\n\n");
-  std::printf("%5s %5s | %7s %7s %7s | %6s %6s %7s | %6s %6s %7s | %5s %5s %5s | %5s %5s %5s | %6s %6s | %6s\n",
+  std::printf("%5s %5s | %7s %7s %7s | %6s %6s %7s | %6s %6s %7s | %5s %5s %5s | %5s %5s %5s | %6s %6s | %6s | %6s\n",
               "range", "valid", "bias x", "bias y", "bias th", "std x", "std y", "std th", "crlb x", "crlb y",
-              "crlb th", "s/c x", "s/c y", "s/c t", "r/s x", "r/s y", "r/s t", "misas", "row px", "ms");
+              "crlb th", "s/c x", "s/c y", "s/c t", "r/s x", "r/s y", "r/s t", "misas", "row px", "ms", "NEES");
   nlohmann::json rows = nlohmann::json::array();
   std::vector<double> rs, sx, sy, st;
   for (std::size_t ri = 0; ri < ranges.size(); ++ri) {
@@ -85,6 +86,7 @@ int Run(const Options& o) {
     prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
     std::vector<Eigen::Vector3d> errors;
     Eigen::Vector3d reported = Eigen::Vector3d::Zero();
+    double nees = 0.0;  // of the best hypothesis's reported covariance, summed over frames
     int misassociated = 0;
     double row2 = 0.0;
     int rown = 0;
@@ -116,6 +118,8 @@ int Run(const Options& o) {
       const PoseHypothesis& h = obs.hypotheses.front();
       errors.emplace_back(h.X_VP.x - Xf.x, h.X_VP.y - Xf.y, WrapAngle(h.X_VP.theta - Xf.theta));
       reported += h.covariance.diagonal().cwiseSqrt();
+      const Eigen::Vector3d e = errors.back();
+      nees += e.dot(h.covariance.ldlt().solve(e));
       misassociated += !mission::TrueAssociation(h, d, frame.truth);
     }
     const int valid = static_cast<int>(errors.size());
@@ -130,12 +134,13 @@ int Run(const Options& o) {
     const double median_ms = times.empty() ? 0.0 : 1e3 * times[times.size() / 2];
     const double mis_rate = valid > 0 ? static_cast<double>(misassociated) / valid : 0.0;
     const double row_rms = rown > 0 ? std::sqrt(row2 / rown) : 0.0;
+    nees /= std::max(1, valid);
     std::printf(
         "%5.2f %5d | %7.3f %7.3f %7.3f | %6.3f %6.3f %7.3f | %6.3f %6.3f %7.3f | %5.2f %5.2f %5.2f | %5.2f %5.2f %5.2f "
-        "| %6.3f %6.3f | %6.2f\n",
+        "| %6.3f %6.3f | %6.2f | %6.2f\n",
         r, valid, 1e3 * bias(0), 1e3 * bias(1), 1e3 * bias(2), 1e3 * sd(0), 1e3 * sd(1), 1e3 * sd(2), 1e3 * crlb_sd(0),
         1e3 * crlb_sd(1), 1e3 * crlb_sd(2), sd(0) / crlb_sd(0), sd(1) / crlb_sd(1), sd(2) / crlb_sd(2),
-        reported(0) / sd(0), reported(1) / sd(1), reported(2) / sd(2), mis_rate, row_rms, median_ms);
+        reported(0) / sd(0), reported(1) / sd(1), reported(2) / sd(2), mis_rate, row_rms, median_ms, nees);
     rows.push_back({{"range_m", r},
                     {"frames", o.frames},
                     {"valid", valid},
@@ -145,6 +150,7 @@ int Run(const Options& o) {
                     {"crlb_std", Xyt(crlb_sd)},
                     {"reported_std", Xyt(reported)},
                     {"misassociation_rate", mis_rate},
+                    {"nees_mean", nees},
                     {"row_rms_px", row_rms},
                     {"median_time_s", median_ms * 1e-3}});
     if (valid > 1) rs.push_back(r), sx.push_back(sd(0)), sy.push_back(sd(1)), st.push_back(sd(2));
@@ -153,7 +159,8 @@ int Run(const Options& o) {
   std::printf("\nexponents of std against range: x %.2f, y %.2f, theta %.2f (seed: r^2, r, r^2.5)\n", ex, ey, et);
   std::printf(
       "(model std = the measurement model's one-frame std incl. its calibration term when on; row px = rms\n"
-      " stripe-row error of the block-face columns against the truth; ms = median processing time)\n");
+      " stripe-row error of the block-face columns against the truth; ms = median processing time; NEES = mean\n"
+      " e^T P^-1 e of the best hypothesis with its reported covariance P, 3 when consistent)\n");
   if (!o.json_out.empty()) {
     const nlohmann::json out{{"scenario", s.name},       {"frames", o.frames},
                              {"lateral_m", o.lateral_m}, {"yaw_rad", o.yaw_deg * kDeg},

@@ -174,7 +174,8 @@ SourcedObservation ModelObservationSource::Observe(const FrameContext& frame, st
     out.observation.message = pred.reason;
     return out;
   }
-  Eigen::Vector3d z = frame.true_X_VP.Vector() + SampleGaussian(pred.random, rng);
+  if (frame.frame == 0) posture_error_ = SampleGaussian(pred.per_posture, rng);
+  Eigen::Vector3d z = frame.true_X_VP.Vector() + posture_error_ + SampleGaussian(pred.random - pred.per_posture, rng);
   if (model_.noise().calibration_error) z += model_.CalibrationSensitivity(frame.true_X_VP) * calibration_error_;
   z.z() = WrapAngle(z.z());
   PoseHypothesis truth{Pose2::FromVector(z), pred.random, 0.0, "R-M-L", {0, 1, 2}};

@@ -144,9 +144,52 @@ Estimator::Estimator(const EstimatorOptions& options, const std::optional<Gaussi
   if (prior) {
     prior->Validate("prior");
     state_.belief.mixture.components.push_back({1.0, *prior, "prior"});
-    state_.cross.push_back(CalibrationCross::Zero());
+    state_.cross.push_back(ConsiderCross::Zero());
     state_.belief.roi = *prior;
   }
+}
+
+namespace {
+// The symmetric square root of a positive semi-definite matrix, and its inverse.
+Eigen::Matrix3d SqrtPsd(const Eigen::Matrix3d& a, bool inverse) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(Symmetric(a));
+  Eigen::Vector3d d = es.eigenvalues().cwiseMax(1e-300).cwiseSqrt();
+  if (inverse) d = d.cwiseInverse();
+  return es.eigenvectors() * d.asDiagonal() * es.eigenvectors().transpose();
+}
+}  // namespace
+
+const Eigen::Matrix3d& Estimator::PostureB(const Observation& o, State* s) const {
+  if (!s->posture_b) {
+    s->posture_b = Eigen::Matrix3d::Zero();
+    if (model_ != nullptr && !o.hypotheses.empty()) {
+      // The model's split of its own one-frame covariance R_m into the common part B_m,
+      // carried onto the hypothesis's R in whitened coordinates:
+      // B = R^1/2 M R^1/2, M = R_m^-1/2 B_m R_m^-1/2 (eigenvalues in [0, edge_pose_share]),
+      // so that R - B >= (1 - edge_pose_share) R stays positive definite and B = B_m
+      // when perception reports the model's covariance.
+      const PoseHypothesis& h = o.hypotheses.front();
+      const MeasurementPrediction p = model_->Predict(h.X_VP, /*max_columns_per_block=*/16);
+      if (p.valid && !p.per_posture.isZero()) {
+        const Eigen::Matrix3d Wm = SqrtPsd(p.random, /*inverse=*/true);
+        const Eigen::Matrix3d M = Symmetric(Wm * p.per_posture * Wm);
+        const Eigen::Matrix3d Rh = SqrtPsd(h.covariance, /*inverse=*/false);
+        s->posture_b = Symmetric(Rh * M * Rh);
+      }
+    }
+  }
+  return *s->posture_b;
+}
+
+Eigen::Matrix3d Estimator::FrameCovariance(const Eigen::Matrix3d& R, const Eigen::Matrix3d& B) {
+  if (B.isZero()) return R;
+  // B plus the positive part of R - B: R where it holds the common part, more where the
+  // hypothesis reports less than the model says every frame at the posture shares.
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(Symmetric(R - B));
+  const Eigen::Matrix3d rest =
+      es.eigenvectors() * es.eigenvalues().cwiseMax(1e-6 * es.eigenvalues().cwiseAbs().maxCoeff()).asDiagonal() *
+      es.eigenvectors().transpose();
+  return Symmetric(B + rest);
 }
 
 Eigen::Matrix<double, 3, 4> Estimator::Sensitivity(const Eigen::Vector3d& x) const {
@@ -166,6 +209,7 @@ void Estimator::Predict(const Control& u, const Eigen::Matrix3d& Q_u, double dt_
 
   State next = state_;
   const Eigen::Matrix3d q_w = Q_w + Eigen::Matrix3d(options_.process_noise_per_s.asDiagonal()) * dt_s;
+  const bool moved = u.tx_m != 0.0 || u.ty_m != 0.0 || u.phi_rad != 0.0 || !Q_u.isZero();
   for (std::size_t i = 0; i < next.belief.mixture.components.size(); ++i) {
     Gaussian3& g = next.belief.mixture.components[i].gaussian;
     const Eigen::Matrix3d F = MotionJacobianState(g.mean, u);
@@ -173,7 +217,10 @@ void Estimator::Predict(const Control& u, const Eigen::Matrix3d& Q_u, double dt_
     g.mean = MoveRelativePose(g.mean, u);
     g.covariance = Symmetric(F * g.covariance * F.transpose() + G * Q_u * G.transpose() + q_w);
     next.cross[i] = F * next.cross[i];
+    // A move ends the posture: the next frames' common error is a new, independent one.
+    if (moved) next.cross[i].rightCols<3>().setZero();
   }
+  if (moved) next.posture_b.reset();
   next.belief.time_s += dt_s;
   if (!next.belief.mixture.components.empty()) next.belief.roi = next.belief.mixture.MomentMatched();
   state_ = std::move(next);
@@ -189,17 +236,21 @@ void Estimator::Miss(const std::string& why, State* s) const {
 
 void Estimator::Initialise(const Observation& o, const std::vector<double>& log_p, State* s) const {
   GaussianMixture mixture;
-  std::vector<CalibrationCross> cross;
+  std::vector<ConsiderCross> cross;
   for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
     const PoseHypothesis& h = o.hypotheses[j];
     const Eigen::Vector3d z = h.X_VP.Vector();
     const Eigen::Matrix<double, 3, 4> S = Sensitivity(z);
     const Eigen::Matrix<double, 3, 4> S_sigma = S * calibration_variance_.asDiagonal();
-    // x = z - S c - v: P = R + S Sigma_c S^T, P_xc = -S Sigma_c (kWhite: the first, no cross).
-    Gaussian3 g{z, Symmetric(h.covariance + S_sigma * S.transpose())};
+    // x = z - S c - b - v: P = R + S Sigma_c S^T, P_xc = -S Sigma_c (kWhite: the first,
+    // no cross), P_xb = -B (b the posture's common error, B its part of R).
+    const Eigen::Matrix3d B = PostureB(o, s);
+    Gaussian3 g{z, Symmetric(FrameCovariance(h.covariance, B) + S_sigma * S.transpose())};
     mixture.components.push_back({std::exp(log_p[j]), g, ChildLabel("", h.label, j)});
-    cross.push_back(options_.systematic == SystematicNoise::kConsider ? CalibrationCross(-S_sigma)
-                                                                       : CalibrationCross::Zero());
+    ConsiderCross cr = ConsiderCross::Zero();
+    if (options_.systematic == SystematicNoise::kConsider) cr.leftCols<4>() = -S_sigma;
+    cr.rightCols<3>() = -B;
+    cross.push_back(cr);
   }
   mixture.Normalize();
   ReduceMixture(options_.reduction, &mixture, &cross);
@@ -241,7 +292,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
       options_.clutter_probability > 0.0 ? std::log(options_.clutter_probability * options_.clutter_density) : 0.0;
   const double log_detect = std::log1p(-options_.clutter_probability);
   std::vector<MixtureComponent> children;
-  std::vector<CalibrationCross> child_cross;
+  std::vector<ConsiderCross> child_cross;
   std::vector<double> log_w;
   double smallest_d2 = std::numeric_limits<double>::infinity();
   const bool consider = options_.systematic == SystematicNoise::kConsider;
@@ -251,29 +302,37 @@ UpdateSummary Estimator::Update(const Observation& o) {
   // with the posture enough (theta) for that to matter (docs/estimator.md).
   std::vector<Eigen::Matrix<double, 3, 4>> sensitivity;
   for (const PoseHypothesis& h : o.hypotheses) sensitivity.push_back(Sensitivity(h.X_VP.Vector()));
+  const Eigen::Matrix3d B = PostureB(o, &next);
   const auto& parents = next.belief.mixture.components;
   for (std::size_t i = 0; i < parents.size(); ++i) {
     const MixtureComponent& parent = parents[i];
     const Eigen::Vector3d& m = parent.gaussian.mean;
     const Eigen::Matrix3d& P = parent.gaussian.covariance;
-    const CalibrationCross& C = next.cross[i];
+    const ConsiderCross& C = next.cross[i];
     const double log_w_parent = std::log(parent.weight);
     for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
       const PoseHypothesis& h = o.hypotheses[j];
       const Eigen::Matrix<double, 3, 4>& S = sensitivity[j];
       const Eigen::Matrix<double, 3, 4> S_sigma = S * calibration_variance_.asDiagonal();
       const Eigen::Matrix3d systematic = S_sigma * S.transpose();
-      // Cov(x, z) and Cov(z): z = x + S c + v.
-      Eigen::Matrix3d P_xz = P, S_inn = P + h.covariance;
+      const Eigen::Matrix<double, 3, 4> C_c = C.leftCols<4>();
+      const Eigen::Matrix3d C_b = C.rightCols<3>();
+      // Cov(x, z) and Cov(z): z = x + S c + b + v, b the posture's common error (its
+      // covariance B is part of the hypothesis's R; its cross with x is C_b).
+      Eigen::Matrix3d P_xz = P + C_b,
+                      S_inn = P + FrameCovariance(h.covariance, B) + C_b + C_b.transpose();
       if (consider) {
-        P_xz += C * S.transpose();
-        S_inn += C * S.transpose() + S * C.transpose() + systematic;
+        P_xz += C_c * S.transpose();
+        S_inn += C_c * S.transpose() + S * C_c.transpose() + systematic;
       } else if (options_.systematic == SystematicNoise::kWhite) {
         S_inn += systematic;
       }
       S_inn = Symmetric(S_inn);
-      // Cov(z, c)^T = C + S Sigma_c: what the update takes from the cross-covariance.
-      const CalibrationCross P_zc = C + S_sigma;
+      // Cov(z, [c b])^T = [C_c + S Sigma_c, C_b + B]: what the update takes from the
+      // cross-covariance.
+      ConsiderCross P_zc;
+      P_zc.leftCols<4>() = C_c + S_sigma;
+      P_zc.rightCols<3>() = C_b + B;
       Eigen::Vector3d nu = h.X_VP.Vector() - m;
       nu.z() = WrapAngle(nu.z());
       const Eigen::LLT<Eigen::Matrix3d> llt(S_inn);
@@ -294,7 +353,9 @@ UpdateSummary Estimator::Update(const Observation& o) {
           Symmetric(P - K * P_xz.transpose() - P_xz * K.transpose() + K * S_inn * K.transpose());
       child.label = ChildLabel(parent.label, h.label, j);
       children.push_back(std::move(child));
-      child_cross.push_back(consider ? CalibrationCross(C - K * P_zc) : CalibrationCross::Zero());
+      ConsiderCross child_c = C - K * P_zc;
+      if (!consider) child_c.leftCols<4>().setZero();
+      child_cross.push_back(child_c);
       log_w.push_back(log_w_parent + log_detect - 0.5 * (d2 + log_det + 3.0 * log_2pi) + log_p[j]);
     }
     if (options_.clutter_probability > 0.0) {

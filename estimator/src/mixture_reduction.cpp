@@ -55,7 +55,7 @@ MixtureComponent MergeComponents(const MixtureComponent& a, const MixtureCompone
   return out;
 }
 
-CalibrationCross MergeCross(double w_a, const CalibrationCross& c_a, double w_b, const CalibrationCross& c_b) {
+ConsiderCross MergeCross(double w_a, const ConsiderCross& c_a, double w_b, const ConsiderCross& c_b) {
   return (w_a * c_a + w_b * c_b) / (w_a + w_b);
 }
 
@@ -66,7 +66,7 @@ double RunnallsCost(const MixtureComponent& a, const MixtureComponent& b) {
 }
 
 ReductionSummary ReduceMixture(const ReductionOptions& options, GaussianMixture* mixture,
-                               std::vector<CalibrationCross>* cross) {
+                               std::vector<ConsiderCross>* cross) {
   assert(mixture != nullptr && !mixture->components.empty());
   auto& c = mixture->components;
   assert(cross == nullptr || cross->size() == c.size());
@@ -77,7 +77,7 @@ ReductionSummary ReduceMixture(const ReductionOptions& options, GaussianMixture*
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](std::size_t i, std::size_t j) { return c[i].weight > c[j].weight; });
   std::vector<MixtureComponent> comps;
-  std::vector<CalibrationCross> crosses;
+  std::vector<ConsiderCross> crosses;
   for (std::size_t k = 0; k < order.size(); ++k) {
     const std::size_t i = order[k];
     if (k > 0 && c[i].weight < options.prune_weight) {

@@ -23,6 +23,8 @@ void SensorNoise::Validate(const std::string& name) const {
       throw ValidationError(name + "." + field, "must be finite and >= 0 (" + std::to_string(v) + ")");
   if (row_sigma_px <= 0.0) throw ValidationError(name + ".row_sigma_px", "must be > 0");
   if (edge_sigma_px <= 0.0) throw ValidationError(name + ".edge_sigma_px", "must be > 0");
+  if (!(std::isfinite(edge_pose_share) && edge_pose_share >= 0.0 && edge_pose_share < 1.0))
+    throw ValidationError(name + ".edge_pose_share", "must be in [0, 1) (" + std::to_string(edge_pose_share) + ")");
   if (!(std::isfinite(edge_sigma_ref_depth_m) && edge_sigma_ref_depth_m > 0.0))
     throw ValidationError(name + ".edge_sigma_ref_depth_m",
                           "must be finite and > 0 (" + std::to_string(edge_sigma_ref_depth_m) + ")");
@@ -51,7 +53,7 @@ double FrameView::RealSamples() const {
 }
 
 Eigen::Matrix3d MeasurementPrediction::Covariance(int frames) const {
-  return random / static_cast<double>(frames < 1 ? 1 : frames) + systematic;
+  return (random - per_posture) / static_cast<double>(frames < 1 ? 1 : frames) + per_posture + systematic;
 }
 
 std::optional<double> IntersectLines(const Eigen::Vector2d& o, const Eigen::Vector2d& d, const Eigen::Vector2d& a,
@@ -275,6 +277,9 @@ MeasurementPrediction MeasurementModel::Predict(const Pose2& X_VP, int max_colum
   if (view.blocks.empty()) return out;
 
   Eigen::Matrix3d info_P = Eigen::Matrix3d::Zero();  // pallet-local perturbation coordinates
+  // The per-posture part of the edges' noise, weighted as the fit weighs it:
+  // Cov = info^-1 (sum J^T W R_posture W J) info^-1, W R_posture W = share / var_y on y.
+  Eigen::Matrix3d posture_P = Eigen::Matrix3d::Zero();
   for (const BlockView& bv : view.blocks) {
     const Block& b = pallet_.front_blocks[bv.block];
     const FaceLine face = Face(b, X_VP);
@@ -312,6 +317,9 @@ MeasurementPrediction MeasurementModel::Predict(const Pose2& X_VP, int max_colum
     Eigen::Matrix3d j_inv = Eigen::Matrix3d::Identity();
     j_inv(0, 2) = -b.center_y_m;
     info_P += j_inv.transpose() * info_B * j_inv;  // eq. 16
+    Eigen::Matrix3d posture_B = Eigen::Matrix3d::Zero();
+    posture_B(1, 1) = noise_.edge_pose_share / var_y;
+    posture_P += j_inv.transpose() * posture_B * j_inv;
   }
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(info_P);
   if (!(es.eigenvalues()(0) > 1e-12 * es.eigenvalues()(2))) {
@@ -320,8 +328,11 @@ MeasurementPrediction MeasurementModel::Predict(const Pose2& X_VP, int max_colum
   }
   Eigen::Matrix3d a = Eigen::Matrix3d::Identity();
   a.topLeftCorner<2, 2>() = Rotation2(X_VP.theta);
-  out.random = a * info_P.inverse() * a.transpose();
+  const Eigen::Matrix3d cov_P = info_P.inverse();
+  out.random = a * cov_P * a.transpose();
   out.random = 0.5 * (out.random + out.random.transpose());
+  out.per_posture = a * cov_P * posture_P * cov_P * a.transpose();
+  out.per_posture = 0.5 * (out.per_posture + out.per_posture.transpose());
   if (noise_.calibration_error) {
     const Eigen::Matrix<double, 3, 4> s = CalibrationSensitivity(view, X_VP);
     const Eigen::Vector4d var(noise_.baseline_sigma_m * noise_.baseline_sigma_m,

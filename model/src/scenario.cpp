@@ -236,6 +236,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
     c.Number("edge_sigma_px", &n.edge_sigma_px);
     c.Number("edge_sigma_depth_exponent", &n.edge_sigma_depth_exponent);
     c.Number("edge_sigma_ref_depth_m", &n.edge_sigma_ref_depth_m);
+    c.Number("edge_pose_share", &n.edge_pose_share);
     c.Bool("calibration_error", &n.calibration_error);
     c.Object("calibration_sigma", [&](Reader& k) {
       k.Number("baseline_m", &n.baseline_sigma_m);
@@ -355,6 +356,7 @@ std::string ScenarioToJson(const Scenario& s) {
         {"edge_sigma_px", n.edge_sigma_px},
         {"edge_sigma_depth_exponent", n.edge_sigma_depth_exponent},
         {"edge_sigma_ref_depth_m", n.edge_sigma_ref_depth_m},
+        {"edge_pose_share", n.edge_pose_share},
         {"calibration_error", n.calibration_error},
         {"calibration_sigma",
          {{"baseline_m", n.baseline_sigma_m}, {"tilt_deg", n.tilt_sigma_rad / kDeg}, {"focal_px", n.focal_sigma_px},

@@ -48,7 +48,8 @@ struct Trial {
     const MeasurementPrediction at_truth = m.Predict(Pose2::FromVector(truth));
     if (!at_truth.valid) return;
     const Eigen::Matrix<double, 3, 4> sens = m.CalibrationSensitivity(Pose2::FromVector(truth));
-    Eigen::Vector3d z = truth + Sample(rng, at_truth.random / frames);
+    // The frames' mean noise: the per-posture part is drawn once per posture.
+    Eigen::Vector3d z = truth + Sample(rng, (at_truth.random - at_truth.per_posture) / frames + at_truth.per_posture);
     if (m.noise().calibration_error) z += sens * calibration;
     const MeasurementPrediction at_est = m.Predict(Pose2::FromVector(est));
     const Eigen::Matrix3d R = (at_est.valid ? at_est : at_truth).Covariance(frames);

@@ -110,13 +110,16 @@ void MeasureStage(const PostureMeasurement& z, int frames, Joint* j, Eigen::Matr
   // The filter's gain from its own model (random / frames + systematic); the true
   // error: d+ = (I - K) d + K (S c + v), v the frames' mean random noise.
   const double n = static_cast<double>(std::max(frames, 1));
-  const Eigen::Matrix3d R = z.random / n + z.systematic;
+  // The frames' mean random noise: its per-frame part averages over the frames, the
+  // per-posture part (edges against the pixel grid) does not.
+  const Eigen::Matrix3d mean_random = (z.random - z.per_posture) / n + z.per_posture;
+  const Eigen::Matrix3d R = mean_random + z.systematic;
   const Eigen::Matrix3d K = j->P * (j->P + R).inverse();
   MatN phi = MatN::Identity();
   phi.block<3, 3>(3, 3) = Eigen::Matrix3d::Identity() - K;
   phi.block<3, 4>(3, 6) = K * z.sensitivity;
   MatN noise = MatN::Zero();
-  noise.block<3, 3>(3, 3) = K * (z.random / n) * K.transpose();
+  noise.block<3, 3>(3, 3) = K * mean_random * K.transpose();
   j->m = phi * j->m;
   j->S = phi * j->S * phi.transpose() + noise;
   j->S = 0.5 * (j->S + j->S.transpose());
@@ -282,6 +285,7 @@ PostureMeasurement PlanPredictor::Measure(const Pose2& X_PV) const {
   }
   z.valid = true;
   z.random = pred.random;
+  z.per_posture = pred.per_posture;
   z.systematic = pred.systematic;
   const SensorNoise& noise = world_.measurement.noise();
   if (noise.calibration_error) {

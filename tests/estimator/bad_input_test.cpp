@@ -65,12 +65,12 @@ class BadInput : public ::testing::Test {
   void ExpectRejected(const std::function<void()>& f, const std::string& message) {
     const Belief before = est_.belief();
     const int misses = est_.consecutive_misses();
-    const auto cross = est_.calibration_cross();
+    const auto cross = est_.consider_cross();
     EXPECT_EQ(ErrorOf(f), message);
     ExpectSameBelief(before, est_.belief());
     EXPECT_EQ(misses, est_.consecutive_misses());
-    ASSERT_EQ(cross.size(), est_.calibration_cross().size());
-    for (std::size_t i = 0; i < cross.size(); ++i) EXPECT_EQ(cross[i], est_.calibration_cross()[i]);
+    ASSERT_EQ(cross.size(), est_.consider_cross().size());
+    for (std::size_t i = 0; i < cross.size(); ++i) EXPECT_EQ(cross[i], est_.consider_cross()[i]);
   }
   MeasurementModel model_;
   Estimator est_;
@@ -79,7 +79,7 @@ class BadInput : public ::testing::Test {
 TEST_F(BadInput, TheFixtureHasHistory) {
   EXPECT_EQ(est_.consecutive_misses(), 1);
   EXPECT_EQ(est_.belief().time_s, 2.5);
-  EXPECT_FALSE(est_.calibration_cross()[0].isZero());
+  EXPECT_FALSE(est_.consider_cross()[0].isZero());
 }
 
 TEST_F(BadInput, NonPositiveDefiniteHypothesisCovarianceIsRejected) {

@@ -2,6 +2,7 @@
 // weights against the closed-form predictive likelihood.
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <cmath>
 #include <random>
@@ -73,7 +74,8 @@ TEST(Estimator, MatchesClosedFormKalmanFilterOnALinearGaussianCase) {
 }
 
 // With rotation the prediction is the model's first-order propagation (eq. 5) per
-// component, and the calibration cross-covariance moves with F.
+// component, the calibration cross-covariance moves with F, and the cross with the
+// posture's common measurement error ends with the move.
 TEST(Estimator, PredictIsTheModelsFirstOrderPropagationAndMovesTheCrossCovariance) {
   const MeasurementModel model(CameraParams{}, PalletDescription{}, SensorNoise{});
   Estimator est(EstimatorOptions{}, std::nullopt, &model);
@@ -82,7 +84,7 @@ TEST(Estimator, PredictIsTheModelsFirstOrderPropagationAndMovesTheCrossCovarianc
   obs.hypotheses = {{{3.0, 0.1, 0.2}, Eigen::Vector3d(1e-6, 2e-6, 1e-5).asDiagonal(), 0.0, "R-M-L", {}}};
   est.Update(obs);
   const Gaussian3 before = est.belief().mixture.components[0].gaussian;
-  const CalibrationCross cross = est.calibration_cross()[0];
+  const ConsiderCross cross = est.consider_cross()[0];
   const Control u{0.4, -0.1, 0.15};
   const Eigen::Matrix3d q_u = ControlCovariance(MotionNoise{}, u);
   est.Predict(u, q_u, 2.0);
@@ -90,7 +92,10 @@ TEST(Estimator, PredictIsTheModelsFirstOrderPropagationAndMovesTheCrossCovarianc
   const Gaussian3& got = est.belief().mixture.components[0].gaussian;
   EXPECT_LT((got.mean - expected.mean).norm(), 1e-15);
   EXPECT_LT((got.covariance - expected.covariance).norm(), 1e-15 * expected.covariance.norm() + 1e-18);
-  EXPECT_LT((est.calibration_cross()[0] - MotionJacobianState(before.mean, u) * cross).norm(), 1e-15);
+  EXPECT_FALSE(cross.rightCols<3>().isZero());  // the first frame's posture error is carried
+  EXPECT_LT((est.consider_cross()[0].leftCols<4>() - MotionJacobianState(before.mean, u) * cross.leftCols<4>()).norm(),
+            1e-15);
+  EXPECT_TRUE(est.consider_cross()[0].rightCols<3>().isZero());
   EXPECT_EQ(est.belief().roi.mean, got.mean);
 }
 
@@ -195,7 +200,53 @@ TEST(Estimator, InitialisesFromTheFirstObservationWithTheCalibrationTerm) {
   const SensorNoise& n = model.noise();
   const Eigen::Vector4d var(n.baseline_sigma_m * n.baseline_sigma_m, n.tilt_sigma_rad * n.tilt_sigma_rad,
                             n.focal_sigma_px * n.focal_sigma_px, n.yaw_sigma_rad * n.yaw_sigma_rad);
-  EXPECT_LT((est.calibration_cross()[0] + S * var.asDiagonal()).norm(), 1e-15);
+  EXPECT_LT((est.consider_cross()[0].leftCols<4>() + S * var.asDiagonal()).norm(), 1e-15);
+}
+
+
+// Frames at one posture share the part of their error that the pixel grid fixes
+// (MeasurementPrediction::per_posture, B): k of them, each with covariance R, carry the
+// information of one measurement with (R - B) / k + B, not R / k. After a move the next
+// frame's common error is new, and it counts in full again.
+TEST(Estimator, FramesAtOnePostureShareTheirCommonErrorAndAMoveEndsIt) {
+  SensorNoise noise;
+  noise.calibration_error = false;
+  const MeasurementModel model(CameraParams{}, PalletDescription{}, noise);
+  const Pose2 X{2.0, 0.05, 0.03};
+  const MeasurementPrediction m = model.Predict(X, 16);
+  ASSERT_TRUE(m.valid);
+  const Eigen::Matrix3d R = m.random, B = m.per_posture;
+  ASSERT_GT(B(1, 1), 0.5 * R(1, 1));  // the cross range comes from the edges
+  Gaussian3 prior{X.Vector(), Eigen::Vector3d(1e-4, 1e-4, 1e-3).asDiagonal()};
+  Estimator est(EstimatorOptions{}, prior, &model);
+  Observation o;
+  o.status = ObservationStatus::kOk;
+  o.hypotheses = {{X, R, 0.0, "R-M-L", {}}};
+  const int k = 3;
+  for (int f = 0; f < k; ++f) {
+    o.time_s = 0.1 * f;
+    est.Update(o);
+  }
+  // The batch posterior from the frames' mean. The filter considers b without
+  // estimating it (Schmidt), so its covariance is its own estimate's: at least the batch
+  // one, and here within 1e-4 of it.
+  const Eigen::Matrix3d R_mean = (R - B) / k + B;
+  const Eigen::Matrix3d expected = (prior.covariance.inverse() + R_mean.inverse()).inverse();
+  const Eigen::Matrix3d& got = est.belief().mixture.components[0].gaussian.covariance;
+  EXPECT_LT((got - expected).norm(), 1e-4 * expected.norm()) << got << "\n" << expected;
+  EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(got - expected).eigenvalues()(0), -1e-12 * expected.norm());
+  // Treated as independent, the y variance would be well below the truth.
+  const Eigen::Matrix3d naive = (prior.covariance.inverse() + k * R.inverse()).inverse();
+  EXPECT_GT(got(1, 1), 1.5 * naive(1, 1));
+
+  // A move (identity motion with its noise): the next frame's common error is new.
+  const Eigen::Matrix3d Q = Eigen::Vector3d(1e-12, 1e-12, 1e-12).asDiagonal();
+  est.Predict(Control{1e-9, 0.0, 0.0}, Q, 1.0);
+  const Eigen::Matrix3d before = est.belief().mixture.components[0].gaussian.covariance;
+  o.time_s = 2.0;
+  est.Update(o);
+  const Eigen::Matrix3d after = (before.inverse() + R.inverse()).inverse();
+  EXPECT_LT((est.belief().mixture.components[0].gaussian.covariance - after).norm(), 1e-6 * after.norm());
 }
 
 }  // namespace

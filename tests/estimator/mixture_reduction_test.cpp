@@ -53,10 +53,10 @@ TEST(ReduceMixture, ToOneComponentGivesTheMomentMatchedGaussian) {
   std::mt19937_64 rng(4);
   const GaussianMixture before = RandomMixture(rng, 6, -3.13);
   GaussianMixture after = before;
-  std::vector<CalibrationCross> cross(6);
-  CalibrationCross expected_cross = CalibrationCross::Zero();
+  std::vector<ConsiderCross> cross(6);
+  ConsiderCross expected_cross = ConsiderCross::Zero();
   for (int i = 0; i < 6; ++i) {
-    cross[i] = CalibrationCross::Random();
+    cross[i] = ConsiderCross::Random();
     expected_cross += before.components[i].weight * cross[i];
   }
   ReductionOptions o;

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
+
 #include <cmath>
 #include <Eigen/LU>
 #include <vector>
@@ -145,6 +147,27 @@ TEST(MeasurementModel, CalibrationTermDoesNotAverageOutOverFrames) {
   const Eigen::Matrix3d c100 = p.Covariance(100);
   EXPECT_NEAR(c100(0, 0), p.random(0, 0) / 100 + p.systematic(0, 0), 1e-15);
   EXPECT_GE(c100(0, 0), p.systematic(0, 0));
+}
+
+// The edges' common error at one posture (edge_pose_share of their variance) is part of
+// the one-frame random covariance and does not average over the frames taken there.
+TEST(MeasurementModel, EdgesCommonErrorAtAPostureDoesNotAverageOverItsFrames) {
+  for (const double share : {0.0, 0.5, 0.9}) {
+    SensorNoise n;
+    n.calibration_error = false;
+    n.edge_pose_share = share;
+    const MeasurementModel m(CameraParams{}, PalletDescription{}, n);
+    const MeasurementPrediction p = m.Predict({2.5, 0.1, 0.05});
+    ASSERT_TRUE(p.valid);
+    // PSD, and no more than the random part it belongs to.
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> a(p.per_posture), b(p.random - p.per_posture);
+    EXPECT_GE(a.eigenvalues().minCoeff(), -1e-18);
+    EXPECT_GE(b.eigenvalues().minCoeff(), -1e-18);
+    // The cross range comes from the edges: its common part is close to the share.
+    EXPECT_NEAR(p.per_posture(1, 1) / p.random(1, 1), share, 0.1);
+    const Eigen::Matrix3d c3 = p.Covariance(3);
+    EXPECT_NEAR(c3(1, 1), (p.random(1, 1) - p.per_posture(1, 1)) / 3 + p.per_posture(1, 1), 1e-15);
+  }
 }
 
 TEST(MeasurementModel, CalibrationSensitivityMatchesARefitWithTheTrueCamera) {

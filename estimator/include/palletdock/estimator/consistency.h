@@ -76,7 +76,8 @@ class ObservationSource {
 };
 
 /// Samples observations from the measurement model at the true pose, without
-/// rendering: z = X + S(X) delta_c + v, v ~ N(0, Predict(X).random) drawn per frame,
+/// rendering: z = X + S(X) delta_c + b + v, b ~ N(0, Predict(X).per_posture) drawn at each
+/// stop's first frame and kept for its others, v ~ N(0, random - per_posture) per frame,
 /// delta_c ~ N(0, Sigma_c) drawn once per trial (zero if the model's noise has
 /// calibration_error false); the hypothesis covariance reported is Predict(X).random.
 /// With probability decoy_probability a frame also carries a wrong association: the
@@ -98,6 +99,7 @@ class ModelObservationSource final : public ObservationSource {
   const MeasurementModel& model_;
   Options options_;
   Eigen::Vector4d calibration_error_{Eigen::Vector4d::Zero()};
+  Eigen::Vector3d posture_error_{Eigen::Vector3d::Zero()};  ///< drawn at a stop's first frame
 };
 
 /// What happened to one commanded move along the approach.

@@ -122,21 +122,32 @@ class Estimator {
   const Belief& belief() const { return state_.belief; }
   bool initialised() const { return !state_.belief.mixture.components.empty(); }
   int consecutive_misses() const { return state_.misses; }
-  /// Per component (same order as belief().mixture), the pose-calibration
-  /// cross-covariance (zero unless SystematicNoise::kConsider).
-  const std::vector<CalibrationCross>& calibration_cross() const { return state_.cross; }
+  /// Per component (same order as belief().mixture), the cross-covariance of the pose
+  /// with the consider parameters: calibration (columns 0-3, zero unless
+  /// SystematicNoise::kConsider) and the current posture's common measurement error
+  /// (columns 4-6, MeasurementPrediction::per_posture; zero after a move).
+  const std::vector<ConsiderCross>& consider_cross() const { return state_.cross; }
   const EstimatorOptions& options() const { return options_; }
 
  private:
   struct State {
     Belief belief{};
-    std::vector<CalibrationCross> cross{};
+    std::vector<ConsiderCross> cross{};
+    // The covariance of the current posture's common measurement error, fixed at the
+    // posture's first frame (the same error for every frame there) and cleared by a move.
+    std::optional<Eigen::Matrix3d> posture_b{};
     int misses{0};
   };
   // Components from an observation's hypotheses alone.
   void Initialise(const Observation& observation, const std::vector<double>& log_p, State* s) const;
   void Miss(const std::string& why, State* s) const;
   Eigen::Matrix<double, 3, 4> Sensitivity(const Eigen::Vector3d& x) const;
+  // The covariance of the error common to the frames at one posture: the model's
+  // per-posture part (MeasurementPrediction::per_posture) at the posture's first frame's
+  // best hypothesis, kept in `s` until the next move.
+  const Eigen::Matrix3d& PostureB(const Observation& o, State* s) const;
+  // The covariance a frame's hypothesis is fused with: B plus the positive part of R - B.
+  static Eigen::Matrix3d FrameCovariance(const Eigen::Matrix3d& R, const Eigen::Matrix3d& B);
 
   EstimatorOptions options_;
   const MeasurementModel* model_{nullptr};

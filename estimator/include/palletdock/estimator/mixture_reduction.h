@@ -13,10 +13,11 @@
 
 namespace palletdock::estimator {
 
-/// Cross-covariance of a component's pose with the four calibration parameters
-/// (baseline, tilt, focal length, mounting yaw) the estimator carries as consider
-/// parameters (see estimator.h); zero when they are not carried.
-using CalibrationCross = Eigen::Matrix<double, 3, 4>;
+/// Cross-covariance of a component's pose with the estimator's consider parameters (see
+/// estimator.h): columns 0-3 the four calibration parameters (baseline, tilt, focal
+/// length, mounting yaw), zero when they are not carried; columns 4-6 the measurement
+/// error common to the frames at the current posture (x, y, theta), zero after a move.
+using ConsiderCross = Eigen::Matrix<double, 3, 7>;
 
 struct ReductionOptions {
   double prune_weight{1e-4};  ///< drop components whose normalised weight is below this
@@ -35,7 +36,7 @@ MixtureComponent MergeComponents(const MixtureComponent& a, const MixtureCompone
 
 /// The same merge for the calibration cross-covariances: since every component shares
 /// the calibration's zero mean, the merged cross-covariance is the weighted mean.
-CalibrationCross MergeCross(double w_a, const CalibrationCross& c_a, double w_b, const CalibrationCross& c_b);
+ConsiderCross MergeCross(double w_a, const ConsiderCross& c_a, double w_b, const ConsiderCross& c_b);
 
 /// Runnalls' cost B(a, b) = 0.5 [(w_a + w_b) log det P_ab - w_a log det P_a - w_b log det P_b],
 /// an upper bound on the KL discrimination of the mixture before from after the merge.
@@ -52,6 +53,6 @@ struct ReductionSummary {
 /// null, holds one cross-covariance per component and is reduced alongside.
 /// Precondition: mixture not empty, weights sum to one, options valid.
 ReductionSummary ReduceMixture(const ReductionOptions& options, GaussianMixture* mixture,
-                               std::vector<CalibrationCross>* cross = nullptr);
+                               std::vector<ConsiderCross>* cross = nullptr);
 
 }  // namespace palletdock::estimator

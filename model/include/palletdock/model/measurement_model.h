@@ -48,6 +48,12 @@ struct SensorNoise {
   /// edge_sigma_px (x_c / edge_sigma_ref_depth_m)^edge_sigma_depth_exponent (0: constant).
   double edge_sigma_depth_exponent{0.5};
   double edge_sigma_ref_depth_m{4.0};
+  /// The share of an edge's column variance that stays the same over the frames taken at
+  /// one posture (the edge's sub-pixel position against the pixel grid does not change
+  /// while the vehicle stands still); the rest is new in every frame. Measured on
+  /// rendered frames: with the pose held fixed (`palletdock accuracy --jitter 0`) the
+  /// frame-to-frame y std is 0.27-0.30 of the std over poses, a share of 0.91-0.93.
+  double edge_pose_share{0.9};
   /// One-sigma calibration error: the camera's true values differ from the nominal
   /// ones by a seeded amount constant within a trial (BRIEF section 8).
   double baseline_sigma_m{0.0001};
@@ -93,9 +99,13 @@ struct MeasurementPrediction {
   int blocks_visible{0};
   int samples{0};
   Eigen::Matrix3d random{Eigen::Matrix3d::Zero()};      ///< pixel noise, one frame
+  /// The part of `random` common to every frame at one posture (SensorNoise::edge_pose_share
+  /// of the edges' variance); independent between postures.
+  Eigen::Matrix3d per_posture{Eigen::Matrix3d::Zero()};
   Eigen::Matrix3d systematic{Eigen::Matrix3d::Zero()};  ///< calibration error
 
-  /// Covariance of the mean of `frames` frames at one posture: random / frames + systematic.
+  /// Covariance of the mean of `frames` frames at one posture:
+  /// (random - per_posture) / frames + per_posture + systematic.
   Eigen::Matrix3d Covariance(int frames = 1) const;
 };
 

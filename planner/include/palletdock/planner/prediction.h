@@ -60,6 +60,7 @@ struct PostureMeasurement {
   bool valid{false};
   std::string reason{};
   Eigen::Matrix3d random{Eigen::Matrix3d::Zero()};
+  Eigen::Matrix3d per_posture{Eigen::Matrix3d::Zero()};  ///< the part of random common to a posture's frames
   Eigen::Matrix3d systematic{Eigen::Matrix3d::Zero()};
   Eigen::Matrix<double, 3, 4> sensitivity{Eigen::Matrix<double, 3, 4>::Zero()};
 };
