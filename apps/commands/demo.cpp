@@ -20,6 +20,7 @@ struct Options {
   std::uint64_t seed{1};
   std::string out{"out/demo"};
   std::string policy{"optimised"};
+  int max_backups{mission::MissionOptions{}.max_backups};
 };
 
 void Annotate(const perception::Perception& perc, const std::optional<Gaussian3>& prior, cv::Mat* img) {
@@ -47,6 +48,7 @@ int Run(const Options& o) {
   const Scenario sc = LoadScenario(o.scenario);
   mission::NodeGraphOptions go;
   go.mission.policy = o.policy;
+  go.mission.max_backups = o.max_backups;
   go.mission.keep_frames = true;
   std::printf("palletdock demo: scenario %s, seed %llu, policy %s (ZeroMQ node graph over inproc://)\n",
               sc.name.c_str(), static_cast<unsigned long long>(o.seed), o.policy.c_str());
@@ -106,6 +108,9 @@ const CommandRegistration kRegistration("demo", [](CLI::App& app, int* exit_code
   cmd->add_option("--seed", opts->seed, "trial seed")->capture_default_str();
   cmd->add_option("--out", opts->out, "output folder for docking.png and frame_NN.png")->capture_default_str();
   cmd->add_option("--policy", opts->policy, "optimised, paper, straight or reaim")->capture_default_str();
+  cmd->add_option("--max-backups", opts->max_backups, "back-ups before the docking is given up")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100));
   cmd->callback([opts, exit_code] { *exit_code = Run(*opts); });
 });
 

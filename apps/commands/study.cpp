@@ -25,6 +25,7 @@ struct Options {
   std::string json_out{};
   std::string csv_out{};
   std::string plots_dir{};
+  int max_backups{mission::MissionOptions{}.max_backups};
 };
 
 struct MergeOptions {
@@ -88,6 +89,7 @@ int Run(const Options& o) {
   so.trials = o.trials;
   so.seed = o.seed;
   so.threads = o.threads;
+  so.mission.max_backups = o.max_backups;
   mission::ParseShard(o.shard, &so, "--shard");
   so.Validate();
   const std::size_t mine = mission::ShardTrials(so.trials, so.shard_index, so.shard_count).size();
@@ -136,6 +138,9 @@ const CommandRegistration kRegistration("study", [](CLI::App& app, int* exit_cod
   cmd->add_option("--policies", opts->policies, "comma-separated policies")->capture_default_str();
   cmd->add_option("--seed", opts->seed, "first trial seed (trial i: seed + i)")->capture_default_str();
   cmd->add_option("--threads", opts->threads, "worker threads")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--max-backups", opts->max_backups, "back-ups before a docking is given up")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 100));
   cmd->add_option("--shard", opts->shard, "run shard i of n (trials with index mod n = i), e.g. 3/16")
       ->capture_default_str();
   cmd->add_option("--json", opts->json_out, "write the summary and the per-trial records as JSON");

@@ -38,7 +38,12 @@ const char* ToString(Outcome o);
 struct MissionOptions {
   std::string policy{"optimised"};
   int max_steps{40};
-  int max_backups{4};
+  /// Back-ups after failed checks at the docking point before the mission gives up. On
+  /// the default scenario about one approach in four fails the check (the arrival at the
+  /// docking point is execution-limited), so 4 back-ups aborted about 0.25^5 = 1e-3 of
+  /// the dockings, as often as the plans' predicted failures, which take retries as
+  /// unlimited; with 8 the limit costs about 0.25^9 = 4e-6 (docs/study.md).
+  int max_backups{8};
   /// Times the vehicle may stop and re-acquire the pallet after the estimator lost it
   /// (the estimator reinitialises from the next observation); beyond: lost_pallet.
   int max_reacquisitions{2};
