@@ -642,11 +642,17 @@ class ReaimPolicy : public Policy {
     Plan p;
     p.policy = Name();
     p.spec.check_at_dock = false;
-    for (double at = step; at < path.Length() - step + 1e-9; at += step) p.spec.stops.push_back({path.PoseAt(at), 1});
+    // Its re-aims ahead, as measurement stops: those where the camera sees all three
+    // blocks (elsewhere it re-aims on what it last saw, which the prediction's move to
+    // the next stop stands for).
+    for (double at = step; at < path.Length() - step + 1e-9; at += step) {
+      const Pose2 X_PV = path.PoseAt(at);
+      if (predictor_.MeasureAt(X_PV).valid) p.spec.stops.push_back({X_PV, 1});
+    }
     PlanPrediction pred = predictor_.Predict(belief, p.spec);
     if (!pred.feasible) {
-      // Stops that lose sight of the pallet still make the vehicle re-aim; predict the
-      // straight plan for the figure.
+      // No stop sees the pallet or a move is infeasible: predict the straight plan for
+      // the figure.
       PlanSpec none;
       none.check_at_dock = false;
       pred = predictor_.Predict(belief, none);
