@@ -642,14 +642,15 @@ class ReaimPolicy : public Policy {
     Plan p;
     p.policy = Name();
     p.spec.check_at_dock = false;
-    // Its re-aims ahead, as measurement stops: those where the camera sees all three
+    for (double at = step; at < path.Length() - step + 1e-9; at += step) p.spec.stops.push_back({path.PoseAt(at), 1});
+    // Predicted with its re-aims as measurement stops where the camera sees all three
     // blocks (elsewhere it re-aims on what it last saw, which the prediction's move to
-    // the next stop stands for).
-    for (double at = step; at < path.Length() - step + 1e-9; at += step) {
-      const Pose2 X_PV = path.PoseAt(at);
-      if (predictor_.MeasureAt(X_PV).valid) p.spec.stops.push_back({X_PV, 1});
-    }
-    PlanPrediction pred = predictor_.Predict(belief, p.spec);
+    // the next such stop stands for); the plan itself keeps every step.
+    PlanSpec seen = p.spec;
+    seen.stops.clear();
+    for (const Stop& st : p.spec.stops)
+      if (predictor_.MeasureAt(st.X_PV).valid) seen.stops.push_back(st);
+    PlanPrediction pred = predictor_.Predict(belief, seen);
     if (!pred.feasible) {
       // No stop sees the pallet or a move is infeasible: predict the straight plan for
       // the figure.
