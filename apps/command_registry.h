@@ -6,6 +6,7 @@
 #include <CLI/CLI.hpp>
 #include <functional>
 #include <string>
+#include <vector>
 
 namespace palletdock::apps {
 
@@ -20,5 +21,9 @@ struct CommandRegistration {
 
 /// Adds every registered subcommand, in name order.
 void SetupCommands(CLI::App& app, int* exit_code);
+
+/// "1,1.5,2" -> {1, 1.5, 2}: comma-separated positive ranges in metres.
+/// @throws ValidationError naming `field` and the item that is not one.
+std::vector<double> ParseRanges(const std::string& text, const std::string& field);
 
 }  // namespace palletdock::apps

@@ -54,12 +54,7 @@ nlohmann::json Xyt(const Eigen::Vector3d& v) { return {{"x_m", v(0)}, {"y_m", v(
 int Run(const Options& o) {
   Scenario s = LoadScenario(o.scenario);
   s.sensor_noise.calibration_error = o.calibration_error;
-  std::vector<double> ranges;
-  {
-    std::stringstream ss(o.ranges);
-    std::string item;
-    while (std::getline(ss, item, ',')) ranges.push_back(std::stod(item));
-  }
+  const std::vector<double> ranges = ParseRanges(o.ranges, "--ranges");
   const MeasurementModel model = s.MakeMeasurementModel();
   const perception::Perception perception(s.camera, s.pallet, s.sensor_noise);
   std::printf(

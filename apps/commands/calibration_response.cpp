@@ -9,7 +9,6 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
-#include <sstream>
 
 #include "command_registry.h"
 #include "palletdock/model/scenario.h"
@@ -32,26 +31,6 @@ struct Options {
   std::uint64_t seed{5};
   std::string json_out{};
 };
-
-std::vector<double> ParseRanges(const std::string& text) {
-  std::vector<double> out;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    std::size_t used = 0;
-    double v = std::nan("");
-    try {
-      v = std::stod(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used != item.size() || !std::isfinite(v) || v <= 0.0)
-      throw ValidationError("--ranges", "\"" + item + "\" is not a positive range in metres");
-    out.push_back(v);
-  }
-  if (out.empty()) throw ValidationError("--ranges", "empty");
-  return out;
-}
 
 // The mean pose error of the best hypothesis over `frames` frames rendered with `camera`.
 Eigen::Vector3d MeanError(const Scenario& s, const sim::Scene& scene, const sim::TrueCamera& camera,
@@ -80,7 +59,7 @@ Eigen::Vector3d MeanError(const Scenario& s, const sim::Scene& scene, const sim:
 
 int Run(const Options& o) {
   const Scenario s = LoadScenario(o.scenario);
-  const std::vector<double> ranges = ParseRanges(o.ranges);
+  const std::vector<double> ranges = ParseRanges(o.ranges, "--ranges");
   Scenario nominal = s;
   nominal.sensor_noise.calibration_error = false;
   const MeasurementModel model = s.MakeMeasurementModel();
