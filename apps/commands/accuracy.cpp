@@ -11,7 +11,6 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
-#include <sstream>
 
 #include "command_registry.h"
 #include "palletdock/mission/rendered_source.h"
