@@ -5,7 +5,10 @@
 
 #include <cstdint>
 
+#include "palletdock/estimator/estimator.h"
 #include "palletdock/mission/mission.h"
+#include "palletdock/perception/pipeline.h"
+#include "palletdock/planner/policy.h"
 #include "palletdock/sim/renderer.h"
 #include "palletdock/sim/scene.h"
 #include "palletdock/sim/vehicle.h"
@@ -59,6 +62,26 @@ class Loop {
   int frames_{1};  // the first look, where the vehicle starts
   bool first_plan_{true};
   bool judged_{false};
+};
+
+/// What both wirings of one docking share (direct calls and the node graph), built the
+/// same way so that they run the same components: the trial, the loop's state,
+/// perception, the measurement model, the estimator from the scenario's prior, and the
+/// planner's world model.
+struct Components {
+  Components(const Scenario& sc, std::uint64_t seed, const MissionOptions& opt)
+      : trial(sc, seed),
+        loop(sc, opt, trial.X_WP),
+        perception(sc.camera, sc.pallet, sc.sensor_noise),
+        model(sc.MakeMeasurementModel()),
+        estimator(estimator::EstimatorOptions{}, sc.initial.Prior(), &model, 0.0),
+        world(sc) {}
+  Trial trial;
+  Loop loop;
+  const perception::Perception perception;
+  const MeasurementModel model;
+  estimator::Estimator estimator;
+  const planner::WorldModel world;
 };
 
 }  // namespace palletdock::mission::internal

@@ -26,12 +26,8 @@ const char* ToString(Outcome o) {
 }
 
 MissionResult RunMission(const Scenario& sc, std::uint64_t seed, const MissionOptions& opt) {
-  internal::Trial trial(sc, seed);
-  internal::Loop loop(sc, opt, trial.X_WP);
-  const perception::Perception perception(sc.camera, sc.pallet, sc.sensor_noise);
-  const MeasurementModel model = sc.MakeMeasurementModel();
-  estimator::Estimator estimator(estimator::EstimatorOptions{}, sc.initial.Prior(), &model, 0.0);
-  const planner::WorldModel world(sc);
+  internal::Components c(sc, seed, opt);
+  auto& [trial, loop, perception, model, estimator, world] = c;
   auto policy = planner::MakePolicy(opt.policy, world);
 
   std::uint64_t frame_seq = 0;

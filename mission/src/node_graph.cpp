@@ -50,12 +50,8 @@ std::uint64_t Rejected(const nodes::Node& n) {
 MissionResult RunMissionOnNodeGraph(const Scenario& sc, std::uint64_t seed, const NodeGraphOptions& opt,
                                     NodeGraphStats* stats) {
   const MissionOptions& mo = opt.mission;
-  internal::Trial trial(sc, seed);
-  internal::Loop loop(sc, mo, trial.X_WP);
-  const perception::Perception perception(sc.camera, sc.pallet, sc.sensor_noise);
-  const MeasurementModel model = sc.MakeMeasurementModel();
-  estimator::Estimator estimator(estimator::EstimatorOptions{}, sc.initial.Prior(), &model, 0.0);
-  const planner::WorldModel world(sc);
+  internal::Components c(sc, seed, mo);
+  auto& [trial, loop, perception, model, estimator, world] = c;
 
   zmq::context_t context(1);
   Endpoint("");  // a new graph id for this thread
