@@ -312,7 +312,8 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
           if (i >= 0 && i < static_cast<int>(so.observation.hypotheses.size()))
             labels.push_back(ChildLabel("", so.observation.hypotheses[static_cast<std::size_t>(i)].label,
                                         static_cast<std::size_t>(i)));
-        if (s.outcome == UpdateSummary::Outcome::kInitialised)
+        if (s.outcome == UpdateSummary::Outcome::kReinitialised) ++report.reinitialisations;
+        if (s.outcome == UpdateSummary::Outcome::kInitialised || s.outcome == UpdateSummary::Outcome::kReinitialised)
           true_history = {labels};
         else if (s.outcome == UpdateSummary::Outcome::kUpdated)
           true_history.push_back(labels);
@@ -387,6 +388,7 @@ std::string ConsistencyReportToJson(const ConsistencyReport& r) {
   j["true_association_top_rate"] = r.true_association_top_rate;
   j["rms"] = vec(r.rms);
   j["lost_trials"] = r.lost_trials;
+  j["reinitialisations"] = r.reinitialisations;
   j["nees_true_association_mean"] = r.nees_true_association_mean;
   j["steps"] = nlohmann::json::array();
   for (const StepStatistics& s : r.steps)

@@ -59,6 +59,8 @@ void ValidateObservation(const Observation& o, double belief_time_s) {
     ValidateFinite(h.X_VP.theta, f + ".X_VP.theta");
     ValidateFinite(h.log_likelihood, f + ".log_likelihood");
     ValidateCovariance(h.covariance, f + ".covariance");
+    if (h.calibration_sensitivity && !h.calibration_sensitivity->allFinite())
+      throw ValidationError(f + ".calibration_sensitivity", "has a non-finite value");
   }
 }
 
@@ -79,6 +81,7 @@ const char* ToString(UpdateSummary::Outcome o) {
     case UpdateSummary::Outcome::kInitialised: return "initialised";
     case UpdateSummary::Outcome::kPredictOnly: return "predict_only";
     case UpdateSummary::Outcome::kAllGated: return "all_gated";
+    case UpdateSummary::Outcome::kReinitialised: return "reinitialised";
   }
   return "unknown";
 }
@@ -96,6 +99,8 @@ bool EstimatorOptions::IsValid(std::string* error) const {
     os << "clutter_density: must be finite and > 0 (" << clutter_density << ")";
   else if (max_consecutive_misses < 1)
     os << "max_consecutive_misses: must be >= 1 (" << max_consecutive_misses << ")";
+  else if (reinitialise_after_gated < 0)
+    os << "reinitialise_after_gated: must be >= 0 (" << reinitialise_after_gated << ")";
   else if (systematic != SystematicNoise::kIgnore && systematic != SystematicNoise::kWhite &&
            systematic != SystematicNoise::kConsider)
     os << "systematic: unknown treatment (" << static_cast<int>(systematic) << ")";
@@ -192,10 +197,11 @@ Eigen::Matrix3d Estimator::FrameCovariance(const Eigen::Matrix3d& R, const Eigen
   return Symmetric(B + rest);
 }
 
-Eigen::Matrix<double, 3, 4> Estimator::Sensitivity(const Eigen::Vector3d& x) const {
+Eigen::Matrix<double, 3, 4> Estimator::Sensitivity(const PoseHypothesis& h) const {
   if (options_.systematic == SystematicNoise::kIgnore || calibration_variance_.isZero())
     return Eigen::Matrix<double, 3, 4>::Zero();
-  return model_->CalibrationSensitivity(Pose2::FromVector(x));
+  if (h.calibration_sensitivity) return *h.calibration_sensitivity;
+  return model_->CalibrationSensitivity(h.X_VP);
 }
 
 void Estimator::Predict(const Control& u, const Eigen::Matrix3d& Q_u, double dt_s, const Eigen::Matrix3d& Q_w) {
@@ -240,7 +246,7 @@ void Estimator::Initialise(const Observation& o, const std::vector<double>& log_
   for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
     const PoseHypothesis& h = o.hypotheses[j];
     const Eigen::Vector3d z = h.X_VP.Vector();
-    const Eigen::Matrix<double, 3, 4> S = Sensitivity(z);
+    const Eigen::Matrix<double, 3, 4> S = Sensitivity(h);
     const Eigen::Matrix<double, 3, 4> S_sigma = S * calibration_variance_.asDiagonal();
     // x = z - S c - b - v: P = R + S Sigma_c S^T, P_xc = -S Sigma_c (kWhite: the first,
     // no cross), P_xb = -B (b the posture's common error, B its part of R).
@@ -259,6 +265,7 @@ void Estimator::Initialise(const Observation& o, const std::vector<double>& log_
   s->belief.lost = false;
   s->belief.lost_reason.clear();
   s->misses = 0;
+  s->gated_streak = 0;
 }
 
 UpdateSummary Estimator::Update(const Observation& o) {
@@ -301,7 +308,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
   // prediction, which at the first update may be off by the prior's spread; S varies
   // with the posture enough (theta) for that to matter (docs/estimator.md).
   std::vector<Eigen::Matrix<double, 3, 4>> sensitivity;
-  for (const PoseHypothesis& h : o.hypotheses) sensitivity.push_back(Sensitivity(h.X_VP.Vector()));
+  for (const PoseHypothesis& h : o.hypotheses) sensitivity.push_back(Sensitivity(h));
   const Eigen::Matrix3d B = PostureB(o, &next);
   const auto& parents = next.belief.mixture.components;
   for (std::size_t i = 0; i < parents.size(); ++i) {
@@ -370,6 +377,18 @@ UpdateSummary Estimator::Update(const Observation& o) {
     summary.outcome = UpdateSummary::Outcome::kAllGated;
     summary.message = "every hypothesis (" + std::to_string(o.hypotheses.size()) + ") gated out (smallest d2 " +
                       FormatNumber(smallest_d2) + " > gate " + FormatNumber(gate_d2_) + ")";
+    if (o.status == ObservationStatus::kOk) ++next.gated_streak;
+    if (options_.reinitialise_after_gated > 0 && next.gated_streak >= options_.reinitialise_after_gated) {
+      const int streak = next.gated_streak;
+      Initialise(o, log_p, &next);
+      summary.outcome = UpdateSummary::Outcome::kReinitialised;
+      summary.children = static_cast<int>(o.hypotheses.size());
+      summary.message += "; " + std::to_string(streak) + " observations in a row: reinitialised from " +
+                         std::to_string(o.hypotheses.size()) + " hypotheses";
+      next.belief.roi = next.belief.mixture.MomentMatched();
+      state_ = std::move(next);
+      return summary;
+    }
     Miss(summary.message, &next);
     state_ = std::move(next);
     return summary;
@@ -392,6 +411,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
   next.cross = std::move(child_cross);
   next.belief.roi = next.belief.mixture.MomentMatched();
   next.misses = 0;
+  next.gated_streak = 0;
   next.belief.lost = false;
   next.belief.lost_reason.clear();
   state_ = std::move(next);

@@ -67,6 +67,7 @@ v1::Plan PlanToProto(const planner::Plan& p) {
   m.set_check_at_dock(p.spec.check_at_dock);
   m.set_dock_frames(static_cast<std::uint32_t>(std::max(0, p.spec.dock_frames)));
   m.set_dock_risk(p.spec.dock_risk);
+  m.set_check_sigmas(p.spec.check_sigmas);
   m.set_evaluations(static_cast<std::uint32_t>(std::max(0, p.evaluations)));
   switch (p.status) {
     case planner::PlanStatus::kInfeasible:
@@ -91,6 +92,7 @@ planner::Plan PlanFromProto(const v1::Plan& m) {
   p.spec.check_at_dock = m.check_at_dock();
   p.spec.dock_frames = static_cast<int>(m.dock_frames());
   p.spec.dock_risk = m.dock_risk();
+  p.spec.check_sigmas = m.check_sigmas();
   if (m.postures_size() > 0) {
     p.next_target_V = proto::FromProto(m.postures(0).target());
     p.next_frames = static_cast<int>(m.postures(0).frames());

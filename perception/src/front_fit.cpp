@@ -172,13 +172,16 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
     const auto p = camera.Triangulate({samples[i].u_px, samples[i].v_px});
     inv_row[i] = 1.0 / noise.RowSigmaPx(p ? camera.OpticalDepth(*p) : 0.0);
   }
-  for (std::size_t i = 0; i < samples.size(); ++i) {
+  // The residual blocks in the order added (the order Problem::Evaluate reports them).
+  std::vector<ceres::ResidualBlockId> stripe_ids, edge_ids, prior_ids;
+  auto stripe_cost = [&](const RangeCamera& c, std::size_t i) {
     const StripeSample& s = samples[i];
-    const auto [o, d] = camera.ColumnRay(s.u_px);
-    auto* cost = new ceres::AutoDiffCostFunction<StripeCost, 1, 3>(new StripeCost{
-        cam, s.v_px, o.x(), o.y(), d.x(), d.y(), pallet.front_blocks[s.block].center_y_m, inv_row[i]});
-    problem.AddResidualBlock(cost, &loss, pose);
-  }
+    const auto [o, d] = c.ColumnRay(s.u_px);
+    return StripeCost{CameraConst(c), s.v_px, o.x(), o.y(), d.x(), d.y(), pallet.front_blocks[s.block].center_y_m, inv_row[i]};
+  };
+  for (std::size_t i = 0; i < samples.size(); ++i)
+    stripe_ids.push_back(problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<StripeCost, 1, 3>(new StripeCost(stripe_cost(camera, i))), &loss, pose));
   std::vector<bool> has_edge(n_blocks, false);
   for (const EdgeFeature& e : edges) has_edge[e.block] = true;
   const bool fit_widths = options.width_prior_sigma_m > 0.0;
@@ -186,20 +189,23 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
     if (!has_edge[j]) continue;
     problem.AddParameterBlock(&widths[j], 1);
     if (fit_widths) {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<WidthPrior, 1, 1>(
-                                   new WidthPrior{pallet.front_blocks[j].width_m, 1.0 / options.width_prior_sigma_m}),
-                               nullptr, &widths[j]);
+      prior_ids.push_back(problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<WidthPrior, 1, 1>(
+              new WidthPrior{pallet.front_blocks[j].width_m, 1.0 / options.width_prior_sigma_m}),
+          nullptr, &widths[j]));
     } else {
       problem.SetParameterBlockConstant(&widths[j]);
     }
   }
-  for (const EdgeFeature& e : edges) {
+  auto edge_cost = [&](const RangeCamera& c, const EdgeFeature& e) {
     const Block& b = pallet.front_blocks[e.block];
     const auto [depth, inset] = EdgeOffsets(b, e.kind);
-    auto* cost = new ceres::AutoDiffCostFunction<EdgeCost, 1, 3, 1>(
-        new EdgeCost{cam, e.u_px, b.center_y_m, e.side == 0 ? -1.0 : 1.0, depth, inset, inv_edge_of(e)});
-    problem.AddResidualBlock(cost, &loss, pose, &widths[e.block]);
-  }
+    return EdgeCost{CameraConst(c), e.u_px, b.center_y_m, e.side == 0 ? -1.0 : 1.0, depth, inset, inv_edge_of(e)};
+  };
+  for (const EdgeFeature& e : edges)
+    edge_ids.push_back(problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<EdgeCost, 1, 3, 1>(new EdgeCost(edge_cost(camera, e))), &loss, pose,
+        &widths[e.block]));
 
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::DENSE_QR;
@@ -251,6 +257,64 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   covariance.GetCovarianceBlock(pose, pose, c);
   out.covariance = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(c);
   out.covariance = 0.5 * (out.covariance + out.covariance.transpose()).eval();
+
+  // d(pose estimate)/d(calibration), the measurement model's CalibrationSensitivity
+  // for this fit. The features came from the true camera c + delta and are fitted with
+  // the nominal c; to first order the error depends on delta only through the fit's
+  // camera minus the true one, so S = -d(pose)/d(fit camera), and one Gauss-Newton
+  // step of the fit's (Huber-weighted) normal equations gives
+  // d(params)/d(fit camera) = -(J^T W J)^-1 J^T W dr/dc, with the residuals' dr/dc
+  // by central differences at the solution.
+  {
+    std::vector<double*> blocks{pose};
+    for (int j = 0; j < n_blocks; ++j)
+      if (has_edge[j] && fit_widths) blocks.push_back(&widths[j]);
+    std::vector<ceres::ResidualBlockId> ids = stripe_ids;
+    ids.insert(ids.end(), edge_ids.begin(), edge_ids.end());
+    ids.insert(ids.end(), prior_ids.begin(), prior_ids.end());
+    ceres::Problem::EvaluateOptions eo;
+    eo.parameter_blocks = blocks;
+    eo.residual_blocks = ids;
+    eo.apply_loss_function = false;
+    std::vector<double> r0;
+    ceres::CRSMatrix crs;
+    if (problem.Evaluate(eo, nullptr, &r0, nullptr, &crs)) {
+      const int m = crs.num_rows, n = crs.num_cols;
+      Eigen::MatrixXd J = Eigen::MatrixXd::Zero(m, n);
+      for (int row = 0; row < m; ++row)
+        for (int k = crs.rows[row]; k < crs.rows[row + 1]; ++k) J(row, crs.cols[k]) = crs.values[k];
+      // IRLS weights of the Huber loss (the width priors have none).
+      Eigen::VectorXd w = Eigen::VectorXd::Ones(m);
+      const std::size_t robust = stripe_ids.size() + edge_ids.size();
+      for (std::size_t i = 0; i < robust; ++i)
+        if (std::abs(r0[i]) > options.huber_scale) w(static_cast<Eigen::Index>(i)) = options.huber_scale / std::abs(r0[i]);
+      const Eigen::MatrixXd JtW = J.transpose() * w.asDiagonal();
+      const Eigen::LDLT<Eigen::MatrixXd> normal(JtW * J);
+      auto residuals = [&](const RangeCamera& c) {
+        Eigen::VectorXd r = Eigen::VectorXd::Zero(m);
+        const double p[3] = {pose[0], pose[1], pose[2]};
+        for (std::size_t i = 0; i < samples.size(); ++i) stripe_cost(c, i)(p, &r(static_cast<Eigen::Index>(i)));
+        for (std::size_t k = 0; k < edges.size(); ++k)
+          edge_cost(c, edges[k])(p, &widths[edges[k].block], &r(static_cast<Eigen::Index>(samples.size() + k)));
+        return r;  // the width priors do not depend on the camera
+      };
+      const double eps[4] = {1e-5, 1e-6, 1e-3, 1e-6};
+      bool finite = true;
+      for (int k = 0; k < 4; ++k) {
+        CameraParams plus = camera.params(), minus = camera.params();
+        double* fp[4] = {&plus.baseline_m, &plus.tilt_rad, &plus.focal_px, &plus.mount_yaw_rad};
+        double* fm[4] = {&minus.baseline_m, &minus.tilt_rad, &minus.focal_px, &minus.mount_yaw_rad};
+        *fp[k] += eps[k];
+        *fm[k] -= eps[k];
+        const Eigen::VectorXd dr = (residuals(RangeCamera(plus)) - residuals(RangeCamera(minus))) / (2.0 * eps[k]);
+        const Eigen::VectorXd dp = normal.solve(JtW * dr);
+        finite = finite && dp.allFinite();
+        out.calibration_sensitivity.col(k) = dp.head<3>();
+      }
+      out.has_calibration_sensitivity = finite;
+      if (!finite) out.calibration_sensitivity.setZero();
+    }
+  }
   out.status = FrontFitStatus::kOk;
   out.message = "ok";
   return out;

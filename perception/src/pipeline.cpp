@@ -831,6 +831,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   for (Candidate& c : fitted) {
     c.hypothesis.X_VP = c.fit.X_VP;
     c.hypothesis.covariance = c.fit.covariance;
+    if (c.fit.has_calibration_sensitivity) c.hypothesis.calibration_sensitivity = c.fit.calibration_sensitivity;
     obs.hypotheses.push_back(c.hypothesis);
     det.fits.push_back(c.fit);
     det.edges.push_back(c.edges);

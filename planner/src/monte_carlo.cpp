@@ -21,9 +21,13 @@ struct Trial {
   const PlanPredictor& predictor;
   std::mt19937_64& rng;
   Eigen::Vector4d calibration;  // (h, phi, f, yaw) error of this trial
+  Eigen::Vector4d cal_var;      // its variances as the estimator assumes them
   Eigen::Vector3d truth;        // X_VP
   Eigen::Vector3d est;          // the vehicle's estimate of X_VP
   Eigen::Matrix3d P;
+  // The estimator's cross-covariance of its error (truth - estimate) with the
+  // calibration (a consider parameter, estimator::SystematicNoise::kConsider).
+  Eigen::Matrix<double, 3, 4> C{Eigen::Matrix<double, 3, 4>::Zero()};
 
   const Scenario& sc() const { return predictor.world().scenario; }
 
@@ -41,6 +45,7 @@ struct Trial {
     const Eigen::Matrix3d F = MotionJacobianState(est, uo), G = MotionJacobianControl(est, uo);
     est = MoveRelativePose(est, uo);
     P = F * P * F.transpose() + G * Qo * G.transpose();
+    C = F * C;
   }
 
   void Measure(int frames) {
@@ -52,12 +57,23 @@ struct Trial {
     Eigen::Vector3d z = truth + Sample(rng, (at_truth.random - at_truth.per_posture) / frames + at_truth.per_posture);
     if (m.noise().calibration_error) z += sens * calibration;
     const MeasurementPrediction at_est = m.Predict(Pose2::FromVector(est));
-    const Eigen::Matrix3d R = (at_est.valid ? at_est : at_truth).Covariance(frames);
-    const Eigen::Matrix3d K = P * (P + R).inverse();
+    const MeasurementPrediction& model = at_est.valid ? at_est : at_truth;
+    // The estimator's Schmidt-Kalman update with the frames' mean random noise.
+    const Eigen::Matrix3d R = (model.random - model.per_posture) / frames + model.per_posture;
+    const Eigen::Matrix<double, 3, 4> S =
+        m.noise().calibration_error ? m.CalibrationSensitivity(Pose2::FromVector(at_est.valid ? est : truth))
+                                    : Eigen::Matrix<double, 3, 4>::Zero();
+    const Eigen::Matrix<double, 3, 4> S_sigma = S * cal_var.asDiagonal();
+    const Eigen::Matrix3d P_xz = P + C * S.transpose();
+    Eigen::Matrix3d S_inn = P + R + C * S.transpose() + S * C.transpose() + S_sigma * S.transpose();
+    S_inn = 0.5 * (S_inn + S_inn.transpose());
+    const Eigen::Matrix3d K = P_xz * S_inn.inverse();
     Eigen::Vector3d innov = z - est;
     innov.z() = WrapAngle(innov.z());
     est += K * innov;
-    P = (Eigen::Matrix3d::Identity() - K) * P;
+    P = P - K * P_xz.transpose() - P_xz * K.transpose() + K * S_inn * K.transpose();
+    P = 0.5 * (P + P.transpose());
+    C = C - K * (C + S_sigma);
     P = 0.5 * (P + P.transpose());
   }
 };
@@ -79,7 +95,8 @@ MonteCarloResult SimulatePlan(const PlanPredictor& predictor, const GaussianMixt
   r.samples = samples;
   for (std::int64_t i = 0; i < samples; ++i) {
     const auto& comp = belief.components[pick(rng)].gaussian;
-    Trial t{predictor, rng, {}, comp.mean + Sample(rng, comp.covariance), nav.mean, nav.covariance};
+    Trial t{predictor, rng, {}, cal_sd.array().square().matrix(), comp.mean + Sample(rng, comp.covariance), nav.mean,
+            nav.covariance};
     for (int k = 0; k < 4; ++k) t.calibration(k) = cal_sd(k) * n01(rng);
     for (const Stop& s : spec.stops) {
       t.MoveTo(s.X_PV);
@@ -90,7 +107,10 @@ MonteCarloResult SimulatePlan(const PlanPredictor& predictor, const GaussianMixt
       t.Measure(spec.dock_frames);
       GaussianMixture b;
       b.components.push_back({1.0, {t.est, t.P}, "vehicle"});
-      if (predictor.FailureIfDockingNow(b) > (spec.dock_risk > 0 ? spec.dock_risk : predictor.DockRisk())) continue;  // backs up: not docked
+      const bool accepted = spec.check_sigmas > 0.0
+                                ? predictor.SigmaRuleAccepts(Pose2::FromVector(t.est), t.P, spec.check_sigmas)
+                                : predictor.FailureIfDockingNow(b) <= (spec.dock_risk > 0 ? spec.dock_risk : predictor.DockRisk());
+      if (!accepted) continue;  // backs up: not docked
     }
     ++r.accepted;
     const double drive = t.est.x();

@@ -530,10 +530,7 @@ class PaperPolicy : public Policy {
     const double sigma_y = std::sqrt(std::max(1e-12, (dy * g.covariance * dy.transpose())(0, 0)));
     if (s.at_dock) {
       const double now = predictor_.FailureIfDockingNow(belief);
-      const Eigen::Vector3d f_hat = FinalError(s.nav_VP, s.nav_VP.x);
-      const double sd_y = std::sqrt(std::max(1e-12, (dy * g.covariance * dy.transpose())(0, 0)));
-      const double sd_t = std::sqrt(g.covariance(2, 2));
-      if (std::abs(f_hat.y()) + 3.0 * sd_y <= sc.tolerance.y_m && std::abs(f_hat.z()) + 3.0 * sd_t <= sc.tolerance.theta_rad) {
+      if (predictor_.SigmaRuleAccepts(s.nav_VP, g.covariance, kSigmas)) {
         Plan p = DockNow(s, now, Name(), "3-sigma cross range and heading inside the tolerance");
         p.expected_time_s = s.nav_VP.x / sc.vehicle.speed_forward_mps;
         return p;
@@ -541,8 +538,11 @@ class PaperPolicy : public Policy {
       Plan p;
       p.policy = Name();
       p.decision = Decision::kBackUp;
-      p.spec.stops.push_back({LookingPosture(distances_.front() < 2.0 ? distances_.front() : 2.0, 0.0, 0.0), 1});
+      const double back = distances_.front() < 2.0 ? distances_.front() : 2.0;
+      p.spec.stops.push_back({LookingPosture(back, 0.0, 0.0), 1});
+      AppendStopsCloserThan(back, &p.spec);
       p.spec.check_at_dock = true;
+      p.spec.check_sigmas = kSigmas;
       Fill(predictor_.Predict(belief, p.spec), world_, &p);
       Decide(s, world_, &p);
       p.decision = Decision::kBackUp;
@@ -559,7 +559,7 @@ class PaperPolicy : public Policy {
     Plan p;
     p.policy = Name();
     double y = s.here.y;
-    if (std::abs(y) > 3.0 * sigma_y) y = std::copysign(3.0 * sigma_y, y);
+    if (std::abs(y) > kSigmas * sigma_y) y = std::copysign(kSigmas * sigma_y, y);
     {
       // Too close to steer there going forward: back up to the first predefined
       // distance behind the vehicle from which it can.
@@ -569,8 +569,9 @@ class PaperPolicy : public Policy {
         for (double d : distances_)
           if (d >= s.distance() + sc.vehicle.min_step_m - 1e-9) back = d;
         p.spec.stops.push_back({LookingPosture(back, 0.0, 0.0), 1});
+        AppendStopsCloserThan(back, &p.spec);
         p.spec.check_at_dock = true;
-        p.spec.dock_risk = 2.7e-3;
+        p.spec.check_sigmas = kSigmas;
         Fill(predictor_.Predict(belief, p.spec), world_, &p);
         Decide(s, world_, &p);
         p.decision = Decision::kBackUp;
@@ -579,11 +580,10 @@ class PaperPolicy : public Policy {
       }
     }
     if (next > sc.docking_distance_m + 1e-9) p.spec.stops.push_back({LookingPosture(next, y, 0.0), 1});
-    for (double d : distances_)
-      if (d < next - 1e-9 && d > sc.docking_distance_m + 1e-9) p.spec.stops.push_back({LookingPosture(d, 0.0, 0.0), 1});
+    AppendStopsCloserThan(next, &p.spec);
     p.spec.check_at_dock = true;
     p.spec.dock_frames = 1;
-    p.spec.dock_risk = 2.7e-3;  // the 3-sigma rule's two-sided tail
+    p.spec.check_sigmas = kSigmas;  // the seed's rule, as the check applies it above
     Fill(predictor_.Predict(belief, p.spec), world_, &p);
     Decide(s, world_, &p);
     p.reason = "predefined distance " + std::to_string(next).substr(0, 4) + " m, cross range to the 3-sigma limit";
@@ -593,7 +593,16 @@ class PaperPolicy : public Policy {
  private:
   const WorldModel& world_;
   PlanPredictor predictor_;
+  // The predefined stops the policy will make after one at `distance` (on the axis:
+  // it aims at the axis from the first), so that a plan predicts what it does.
+  void AppendStopsCloserThan(double distance, PlanSpec* spec) const {
+    for (double d : distances_)
+      if (d < distance - 1e-9 && d > world_.scenario.docking_distance_m + 1e-9)
+        spec->stops.push_back({LookingPosture(d, 0.0, 0.0), 1});
+  }
+
   std::vector<double> distances_{3.0, 2.0, 1.5};
+  static constexpr double kSigmas = 3.0;  // the seed's 3-sigma docking rule
 };
 
 // One measurement where it stands, then straight to the docking point and in.
@@ -627,7 +636,8 @@ class StraightPolicy : public Policy {
 // from the latest estimate; dock on arrival.
 class ReaimPolicy : public Policy {
  public:
-  explicit ReaimPolicy(const WorldModel& w) : world_(w), predictor_(w) {}
+  // Its re-aims measure whatever the camera sees; from two blocks perception gives a pose too.
+  explicit ReaimPolicy(const WorldModel& w) : world_(w), predictor_(w, /*min_blocks_in_view=*/2) {}
   std::string Name() const override { return "reaim"; }
   Plan MakePlan(const GaussianMixture& belief) override {
     const Situation s = Situate(world_, belief);
@@ -643,7 +653,7 @@ class ReaimPolicy : public Policy {
     p.policy = Name();
     p.spec.check_at_dock = false;
     for (double at = step; at < path.Length() - step + 1e-9; at += step) p.spec.stops.push_back({path.PoseAt(at), 1});
-    // Predicted with its re-aims as measurement stops where the camera sees all three
+    // Predicted with its re-aims as measurement stops where the camera sees at least two
     // blocks (elsewhere it re-aims on what it last saw, which the prediction's move to
     // the next such stop stands for); the plan itself keeps every step.
     PlanSpec seen = p.spec;

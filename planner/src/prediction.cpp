@@ -25,7 +25,12 @@ using MatN = Eigen::Matrix<double, kN, kN>;
 struct Joint {
   VecN m{VecN::Zero()};
   MatN S{MatN::Zero()};
+  // The filter's own model, as the estimator runs it (Schmidt-Kalman, calibration as
+  // consider parameters): its covariance P and its cross-covariance C of its error
+  // (truth - estimate) with the calibration error, whose variances are cal_var.
   Eigen::Matrix3d P{Eigen::Matrix3d::Identity()};
+  Eigen::Matrix<double, 3, 4> C{Eigen::Matrix<double, 3, 4>::Zero()};
+  Eigen::Vector4d cal_var{Eigen::Vector4d::Zero()};
 };
 
 Pose2 Add(const Pose2& a, const Eigen::Vector3d& d) { return {a.x + d.x(), a.y + d.y(), WrapAngle(a.theta + d.z())}; }
@@ -102,19 +107,30 @@ void MoveStage(const MoveLinearisation& m, Joint* j) {
   j->m = m.phi * j->m;
   j->S = m.phi * j->S * m.phi.transpose() + m.noise;
   j->P = m.F * j->P * m.F.transpose() + m.odometry;
+  j->C = m.F * j->C;
 }
 
 // Kalman update of the estimate error with `frames` frames taken at a posture whose
 // measurement model is `z`.
 void MeasureStage(const PostureMeasurement& z, int frames, Joint* j, Eigen::Matrix3d* posterior) {
-  // The filter's gain from its own model (random / frames + systematic); the true
-  // error: d+ = (I - K) d + K (S c + v), v the frames' mean random noise.
+  // The filter's gain from its own model; the true error: d+ = (I - K) d + K (S c + v),
+  // v the frames' mean random noise.
   const double n = static_cast<double>(std::max(frames, 1));
   // The frames' mean random noise: its per-frame part averages over the frames, the
   // per-posture part (edges against the pixel grid) does not.
   const Eigen::Matrix3d mean_random = (z.random - z.per_posture) / n + z.per_posture;
-  const Eigen::Matrix3d R = mean_random + z.systematic;
-  const Eigen::Matrix3d K = j->P * (j->P + R).inverse();
+  // The filter (estimator::Estimator, kConsider): z = x + S c + v with the calibration
+  // c a consider parameter: P_xz = P + C S^T, innovation covariance
+  // P + R + C S^T + S C^T + S Sigma_c S^T, C+ = C - K (C + S Sigma_c). Treating c as
+  // white noise instead would average it over the stops: a filter that believes too
+  // much after many stops and steers worse than the estimator does.
+  const Eigen::Matrix<double, 3, 4> S_sigma = z.sensitivity * j->cal_var.asDiagonal();
+  const Eigen::Matrix3d calibration = S_sigma * z.sensitivity.transpose();
+  const Eigen::Matrix3d R = mean_random + (z.systematic - calibration);  // other systematic terms
+  const Eigen::Matrix3d P_xz = j->P + j->C * z.sensitivity.transpose();
+  Eigen::Matrix3d S_inn = j->P + R + j->C * z.sensitivity.transpose() + z.sensitivity * j->C.transpose() + calibration;
+  S_inn = 0.5 * (S_inn + S_inn.transpose());
+  const Eigen::Matrix3d K = P_xz * S_inn.inverse();
   MatN phi = MatN::Identity();
   phi.block<3, 3>(3, 3) = Eigen::Matrix3d::Identity() - K;
   phi.block<3, 4>(3, 6) = K * z.sensitivity;
@@ -123,8 +139,9 @@ void MeasureStage(const PostureMeasurement& z, int frames, Joint* j, Eigen::Matr
   j->m = phi * j->m;
   j->S = phi * j->S * phi.transpose() + noise;
   j->S = 0.5 * (j->S + j->S.transpose());
-  j->P = (Eigen::Matrix3d::Identity() - K) * j->P;
+  j->P = j->P - K * P_xz.transpose() - P_xz * K.transpose() + K * S_inn * K.transpose();
   j->P = 0.5 * (j->P + j->P.transpose());
+  j->C = j->C - K * (j->C + S_sigma);
   *posterior = j->P;
 }
 
@@ -150,6 +167,12 @@ Eigen::Matrix<double, 3, 6> EstimatedFinalJacobian(const Pose2& A) {
     return Compose(est_PV, Pose2{est_VP.x, 0.0, 0.0}).Vector();
   };
   return JacobianAtZero<6>(fhat);
+}
+
+// d(here.y)/d(X_VP): the vehicle's cross range in the pallet frame against the estimate.
+Eigen::RowVector3d CrossRangeGradient(const Pose2& nav_VP) {
+  const double c = std::cos(nav_VP.theta), sn = std::sin(nav_VP.theta);
+  return {sn, -c, nav_VP.x * c + nav_VP.y * sn};
 }
 
 // Cross-range bound of the check: the largest |estimated final y| at which the
@@ -195,6 +218,7 @@ Joint InitialJoint(const Gaussian3& component, const Gaussian3& nav, const Senso
             .square()
             .matrix()
             .asDiagonal();
+  j.cal_var = j.S.bottomRightCorner<4, 4>().diagonal();
   j.P = nav.covariance;
   return j;
 }
@@ -223,11 +247,14 @@ SensorNoise WithoutCalibration(SensorNoise n) {
 }
 }  // namespace
 
-PlanPredictor::PlanPredictor(const WorldModel& world)
+PlanPredictor::PlanPredictor(const WorldModel& world, int min_blocks_in_view)
     : world_(world),
       random_only_(world.measurement.camera().params(), world.measurement.pallet(),
                    WithoutCalibration(world.measurement.noise())),
-      dock_(DockingPose(world.scenario.docking_distance_m)) {
+      dock_(DockingPose(world.scenario.docking_distance_m)),
+      min_blocks_(min_blocks_in_view) {
+  if (min_blocks_ < 2 || min_blocks_ > 3)
+    throw ValidationError("min_blocks_in_view", "must be 2 or 3 (" + std::to_string(min_blocks_in_view) + ")");
   dock_measurement_ = Measure(dock_);
   const Scenario& sc = world_.scenario;
   const Pose2 retreat = LookingPosture(sc.docking_distance_m + 1.0, 0.0, 0.0);
@@ -279,8 +306,9 @@ PostureMeasurement PlanPredictor::Measure(const Pose2& X_PV) const {
   // composed here from the sensitivity, as MeasurementModel::Predict composes it,
   // so the sensitivity (the model's costliest piece) is evaluated once.
   const MeasurementPrediction pred = random_only_.Predict(X_VP);
-  if (!pred.valid || pred.blocks_visible < 3) {
-    z.reason = "not all three blocks in view: " + pred.reason;
+  if (!pred.valid || pred.blocks_visible < min_blocks_) {
+    z.reason = (min_blocks_ == 3 ? std::string("not all three blocks in view: ") : std::string("fewer than two blocks in view: ")) +
+               (pred.valid ? std::to_string(pred.blocks_visible) + " visible" : pred.reason);
     return z;
   }
   z.valid = true;
@@ -414,6 +442,19 @@ PlanPrediction PlanPredictor::Predict(const GaussianMixture& belief, const PlanS
       const Eigen::Vector3d z_mean = M * m6 + Eigen::Vector3d(f0.y(), f0.y(), f0.z());
       Eigen::Matrix3d z_cov = M * S6 * M.transpose() + N * Qd * N.transpose();
       z_cov = 0.5 * (z_cov + z_cov.transpose());
+      if (accept_bound < 0.0 && spec.check_sigmas > 0.0) {
+        // The seed's rule: |estimated final y| + k sd <= tol, sd the estimate's current
+        // cross-range std (its heading condition is not modelled: at the docking point
+        // the heading std is a small fraction of the tolerance).
+        const Eigen::RowVector3d dy = CrossRangeGradient(Inverse(final_posture));
+        const double sd = std::sqrt(std::max(1e-18, (dy * post * dy.transpose())(0, 0)));
+        accept_bound = tol.y() - spec.check_sigmas * sd;
+        if (accept_bound <= 0.0) {
+          out.reason = "the check at the docking point can never pass: " + std::to_string(spec.check_sigmas) +
+                       " sigma of the cross range left after it is " + std::to_string(1e3 * spec.check_sigmas * sd) + " mm";
+          return out;
+        }
+      }
       if (accept_bound < 0.0) {
         // The vehicle's own uncertainty of its final y given its estimate (its filter's
         // covariance), the rule FailureIfDockingNow applies in closed loop.
@@ -461,6 +502,16 @@ PlanPrediction PlanPredictor::Predict(const GaussianMixture& belief, const PlanS
   out.final_error.Normalize();
   out.feasible = true;
   return out;
+}
+
+bool PlanPredictor::SigmaRuleAccepts(const Pose2& nav_VP, const Eigen::Matrix3d& P, double sigmas) const {
+  const Scenario& sc = world_.scenario;
+  const Eigen::RowVector3d dy = CrossRangeGradient(nav_VP);
+  const double sd_y = std::sqrt(std::max(1e-12, (dy * P * dy.transpose())(0, 0)));
+  const double sd_t = std::sqrt(std::max(0.0, P(2, 2)));
+  const Eigen::Vector3d f_hat = FinalError(nav_VP, nav_VP.x);
+  return std::abs(f_hat.y()) + sigmas * sd_y <= sc.tolerance.y_m &&
+         std::abs(f_hat.z()) + sigmas * sd_t <= sc.tolerance.theta_rad;
 }
 
 double PlanPredictor::FailureIfDockingNow(const GaussianMixture& belief) const {

@@ -155,6 +155,11 @@ void ValidateObservation(const v1::Observation& m, const ValidationContext& c, c
       if (h.segment_of_block(j) < -1)
         throw ValidationError(Idx(hf + ".segment_of_block", j),
                               std::to_string(h.segment_of_block(j)) + " is neither a segment index nor -1");
+    if (h.calibration_sensitivity_size() != 0 && h.calibration_sensitivity_size() != 12)
+      throw ValidationError(hf + ".calibration_sensitivity",
+                            "has " + std::to_string(h.calibration_sensitivity_size()) + " values; expected 12 or none");
+    for (int j = 0; j < h.calibration_sensitivity_size(); ++j)
+      CheckFinite(h.calibration_sensitivity(j), Idx(hf + ".calibration_sensitivity", j));
   }
   CheckTime(m.time_s(), c, f + ".time_s");
   CheckNonNegative(m.processing_time_s(), f + ".processing_time_s");
@@ -226,6 +231,9 @@ void ValidatePlan(const v1::Plan& m, const ValidationContext& c, const std::stri
   const double r = m.dock_risk();
   if (!std::isfinite(r) || r < 0.0 || r > 1.0)
     throw ValidationError(f + ".dock_risk", "not in [0, 1] (" + FormatNumber(r) + ")");
+  const double k = m.check_sigmas();
+  if (!std::isfinite(k) || k < 0.0 || k > 10.0)
+    throw ValidationError(f + ".check_sigmas", "not in [0, 10] (" + FormatNumber(k) + ")");
 }
 
 void ValidatePostureCommand(const v1::PostureCommand& m, const ValidationContext& c, const std::string& f) {
@@ -386,6 +394,9 @@ v1::Observation ToProto(const Observation& o) {
     mh->set_log_likelihood(h.log_likelihood);
     mh->set_label(h.label);
     for (int s : h.segment_of_block) mh->add_segment_of_block(s);
+    if (h.calibration_sensitivity)
+      for (int r = 0; r < 3; ++r)
+        for (int k = 0; k < 4; ++k) mh->add_calibration_sensitivity((*h.calibration_sensitivity)(r, k));
   }
   m.set_sequence(o.sequence);
   m.set_time_s(o.time_s);
@@ -404,6 +415,12 @@ Observation FromProto(const v1::Observation& m) {
     h.log_likelihood = mh.log_likelihood();
     h.label = mh.label();
     h.segment_of_block.assign(mh.segment_of_block().begin(), mh.segment_of_block().end());
+    if (mh.calibration_sensitivity_size() == 12) {
+      Eigen::Matrix<double, 3, 4> sens;
+      for (int r = 0; r < 3; ++r)
+        for (int k = 0; k < 4; ++k) sens(r, k) = mh.calibration_sensitivity(4 * r + k);
+      h.calibration_sensitivity = sens;
+    }
     o.hypotheses.push_back(std::move(h));
   }
   o.sequence = m.sequence();

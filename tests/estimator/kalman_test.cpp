@@ -163,6 +163,7 @@ TEST(Estimator, FramesWithoutAPalletPredictOnlyAndFlagTheTrackLostAfterNMisses) 
   far.status = ObservationStatus::kOk;
   far.hypotheses = {{{6.0, 1.0, 0.5}, Eigen::Matrix3d::Identity() * 1e-4, 0.0, "R-M-L", {}}};
   o.reinitialise_when_lost = false;
+  o.reinitialise_after_gated = 0;
   Estimator est2(o, prior);
   for (int k = 0; k < 3; ++k) {
     far.time_s = k;
@@ -177,6 +178,47 @@ TEST(Estimator, FramesWithoutAPalletPredictOnlyAndFlagTheTrackLostAfterNMisses) 
   EXPECT_FALSE(est.belief().lost);
   EXPECT_EQ(est.belief().mixture.components[0].label, "R-M-L");
   EXPECT_EQ(est.belief().mixture.components[0].gaussian.mean, Eigen::Vector3d(6.0, 1.0, 0.5));
+}
+
+// Unambiguous poses gated out reinitialise_after_gated times in a row restart the track
+// from the last of them; an ambiguous one is gated without counting, and an update in
+// between resets the count.
+TEST(Estimator, ReinitialisesAfterConsecutiveGatedOutObservations) {
+  EstimatorOptions o = LinearOptions();
+  o.reinitialise_after_gated = 2;
+  const Gaussian3 prior{{4.0, 0.0, 0.0}, Eigen::Vector3d(0.01, 0.01, 0.04).asDiagonal()};
+  Estimator est(o, prior);
+  Observation far;
+  far.status = ObservationStatus::kOk;
+  far.hypotheses = {{{6.0, 1.0, 0.5}, Eigen::Matrix3d::Identity() * 1e-4, 0.0, "R-M-L", {}}};
+  Observation near = far;
+  near.hypotheses[0].X_VP = {4.0, 0.0, 0.0};
+  far.time_s = 0.0;
+  EXPECT_EQ(est.Update(far).outcome, UpdateSummary::Outcome::kAllGated);
+  near.time_s = 1.0;
+  EXPECT_EQ(est.Update(near).outcome, UpdateSummary::Outcome::kUpdated);  // resets the count
+  far.time_s = 2.0;
+  EXPECT_EQ(est.Update(far).outcome, UpdateSummary::Outcome::kAllGated);
+  Observation ambiguous = far;
+  ambiguous.status = ObservationStatus::kAmbiguous;
+  ambiguous.time_s = 3.0;
+  EXPECT_EQ(est.Update(ambiguous).outcome, UpdateSummary::Outcome::kAllGated);  // not counted
+  far.time_s = 4.0;
+  const UpdateSummary s = est.Update(far);
+  EXPECT_EQ(s.outcome, UpdateSummary::Outcome::kReinitialised);
+  EXPECT_NE(s.message.find("2 observations in a row: reinitialised from 1 hypotheses"), std::string::npos) << s.message;
+  ASSERT_EQ(est.belief().mixture.components.size(), 1u);
+  EXPECT_EQ(est.belief().mixture.components[0].label, "R-M-L");
+  EXPECT_EQ(est.belief().mixture.components[0].gaussian.mean, Eigen::Vector3d(6.0, 1.0, 0.5));
+  // The restarted track is updated by the next frame near it.
+  far.time_s = 5.0;
+  EXPECT_EQ(est.Update(far).outcome, UpdateSummary::Outcome::kUpdated);
+
+  EstimatorOptions bad = o;
+  bad.reinitialise_after_gated = -1;
+  std::string error;
+  EXPECT_FALSE(bad.IsValid(&error));
+  EXPECT_EQ(error, "reinitialise_after_gated: must be >= 0 (-1)");
 }
 
 // Without a prior the first observation initialises: one component per hypothesis,

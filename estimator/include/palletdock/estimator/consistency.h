@@ -191,6 +191,7 @@ struct ConsistencyReport {
   double true_association_top_rate{0.0};   ///< of the trials, at the last step
   Eigen::Vector3d rms{Eigen::Vector3d::Zero()};  ///< over all steps and trials
   int lost_trials{0};                      ///< trials that ended with the track lost
+  int reinitialisations{0};                ///< frames gated out again that restarted the track
   /// Mean over steps of StepStatistics::nees_top_true_association (steps with samples).
   double nees_true_association_mean{0.0};
 };

@@ -22,7 +22,9 @@
 ///    at one posture and across postures (with the posture-dependent sensitivity S).
 ///    The pose covariance then includes what the calibration error contributes, and
 ///    the NEES stays at its nominal value however many frames are fused.
-/// kWhite and kConsider need the measurement model; S = CalibrationSensitivity(x).
+/// kWhite and kConsider need the measurement model. S is the hypothesis's own
+/// calibration_sensitivity when perception reports it (the sensitivity of the fit that
+/// produced the pose), otherwise the model's CalibrationSensitivity at the pose.
 #pragma once
 
 #include <Eigen/Core>
@@ -64,6 +66,11 @@ struct EstimatorOptions {
   int max_consecutive_misses{5};
   /// When the track is lost, the next observation with a pose reinitialises from it.
   bool reinitialise_when_lost{true};
+  /// Reinitialise from the observation when every hypothesis of this many consecutive
+  /// unambiguous observations (status ok) was gated out: the track, not perception, is
+  /// then the likelier to be wrong (a calibration error the linear sensitivity does not
+  /// describe can carry it several sigma off, docs/estimator.md). 0: never.
+  int reinitialise_after_gated{2};
   SystematicNoise systematic{SystematicNoise::kConsider};
   /// Extra process noise added per second of prediction, diagonal (m^2/s, m^2/s, rad^2/s).
   Eigen::Vector3d process_noise_per_s{Eigen::Vector3d::Zero()};
@@ -81,6 +88,7 @@ struct UpdateSummary {
     kInitialised,   ///< the mixture was (re)initialised from the hypotheses
     kPredictOnly,   ///< no pose in the observation: the prediction stands
     kAllGated,      ///< every hypothesis was gated out by every component
+    kReinitialised, ///< gated out again (reinitialise_after_gated): restarted from the hypotheses
   };
   Outcome outcome{Outcome::kPredictOnly};
   int children{0};  ///< components spawned (before reduction)
@@ -137,11 +145,12 @@ class Estimator {
     // posture's first frame (the same error for every frame there) and cleared by a move.
     std::optional<Eigen::Matrix3d> posture_b{};
     int misses{0};
+    int gated_streak{0};  // consecutive ok observations gated out entirely
   };
   // Components from an observation's hypotheses alone.
   void Initialise(const Observation& observation, const std::vector<double>& log_p, State* s) const;
   void Miss(const std::string& why, State* s) const;
-  Eigen::Matrix<double, 3, 4> Sensitivity(const Eigen::Vector3d& x) const;
+  Eigen::Matrix<double, 3, 4> Sensitivity(const PoseHypothesis& h) const;
   // The covariance of the error common to the frames at one posture: the model's
   // per-posture part (MeasurementPrediction::per_posture) at the posture's first frame's
   // best hypothesis, kept in `s` until the next move.

@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -35,6 +36,10 @@ struct PoseHypothesis {
   /// For each front block (right, middle, left) the index of the image segment
   /// assigned to it, or -1 when the hypothesis says it is not seen.
   std::vector<int> segment_of_block{};
+  /// d(pose)/d(calibration error) of the fit that produced this pose, columns (baseline
+  /// m, tilt rad, focal px, mount yaw rad) as MeasurementModel::CalibrationSensitivity;
+  /// absent when the producer did not compute it (the estimator then uses the model's).
+  std::optional<Eigen::Matrix<double, 3, 4>> calibration_sensitivity{};
 };
 
 /// A laser sample used by perception: image position and the triangulated point.

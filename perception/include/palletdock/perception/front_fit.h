@@ -65,6 +65,11 @@ struct FrontFitResult {
   std::string message{};
   Pose2 X_VP{};
   Eigen::Matrix3d covariance{Eigen::Matrix3d::Zero()};  ///< of (x_m, y_m, theta_rad)
+  /// d(pose estimate)/d(calibration error) of this fit, columns (baseline, tilt, focal,
+  /// mount yaw) as MeasurementModel::CalibrationSensitivity: the bias a unit error of
+  /// the camera's calibration causes in the pose this fit reports.
+  Eigen::Matrix<double, 3, 4> calibration_sensitivity{Eigen::Matrix<double, 3, 4>::Zero()};
+  bool has_calibration_sensitivity{false};
   std::vector<double> block_widths_m{};                 ///< fitted (or given) widths
   double cost{0.0};                                     ///< 0.5 sum rho(r^2), whitened, at the solution
   double chi2_samples{0.0};                             ///< sum of squared whitened stripe residuals (unrobustified)

@@ -45,6 +45,11 @@ struct PlanSpec {
   /// The check's rule: dock when the failure probability given the estimate is at most
   /// this; otherwise back up. 0: the predictor's default (PlanPredictor::DockRisk).
   double dock_risk{0.0};
+  /// > 0: the check is the seed's rule instead (SigmaRuleAccepts): dock when the
+  /// estimated final cross range and heading, each plus this many of the estimate's own
+  /// standard deviations, are inside the tolerance; the final drive's execution error
+  /// is not counted. dock_risk is then unused.
+  double check_sigmas{0.0};
 };
 
 struct Plan {

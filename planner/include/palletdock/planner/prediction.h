@@ -89,7 +89,10 @@ class PlanPredictor {
  public:
   /// Precomputes what every plan shares: the measurement at the docking point, the
   /// straight drive in from it and the cost of a retry after a failed check.
-  explicit PlanPredictor(const WorldModel& world);
+  /// `min_blocks_in_view`: a stop measures only where the camera sees at least this
+  /// many front blocks (3: the association is unambiguous; 2: perception also gives a
+  /// pose from two, which a policy that measures wherever it stands relies on).
+  explicit PlanPredictor(const WorldModel& world, int min_blocks_in_view = 3);
 
   /// Predicts `spec` from the current belief (X_VP, current vehicle frame). The vehicle
   /// navigates on the mean of its most likely component; each component is predicted
@@ -102,6 +105,12 @@ class PlanPredictor {
   /// failing given the estimate is at most P_r (the accepted dockings then fail at a
   /// rate below P_r, as most pass well inside; docs/planner.md).
   double DockRisk() const { return world_.scenario.accepted_failure_probability; }
+
+  /// The seed's docking rule (PlanSpec::check_sigmas): from the estimate X_VP with
+  /// covariance P, the final error of driving straight in (FinalError), cross range
+  /// and heading each with `sigmas` of the estimate's current cross-range and heading
+  /// standard deviations added, inside the scenario's tolerance.
+  bool SigmaRuleAccepts(const Pose2& nav_VP, const Eigen::Matrix3d& P, double sigmas) const;
 
   /// The probability of failing if the vehicle drives straight in now, from a belief
   /// (X_VP) whose mean is at (or near) the docking point.
@@ -124,6 +133,7 @@ class PlanPredictor {
   Pose2 dock_{};
   PostureMeasurement dock_measurement_{};
   double retry_base_s_{0.0};  ///< back-up and return, overheads; frames added per plan
+  int min_blocks_{3};
 };
 
 /// The vehicle's pose in the pallet frame that looks at the pallet's origin from
