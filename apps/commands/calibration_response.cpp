@@ -35,11 +35,13 @@ struct Options {
 // The mean pose error of the best hypothesis over `frames` frames rendered with `camera`.
 Eigen::Vector3d MeanError(const Scenario& s, const sim::Scene& scene, const sim::TrueCamera& camera,
                           const perception::Perception& perception, const Pose2& X, int frames, std::uint64_t seed,
-                          int* valid) {
+                          int* valid, Eigen::Matrix<double, 3, 4>* reported_sensitivity = nullptr) {
   const sim::Renderer renderer(scene, camera, s.render);
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> jit(-0.003, 0.003);  // vary the edges' pixel phase
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  Eigen::Matrix<double, 3, 4> sens = Eigen::Matrix<double, 3, 4>::Zero();
+  int with_sens = 0;
   *valid = 0;
   for (int f = 0; f < frames; ++f) {
     const Pose2 Xf{X.x + jit(rng), X.y + jit(rng), X.theta + jit(rng) / 0.35};
@@ -53,7 +55,14 @@ Eigen::Vector3d MeanError(const Scenario& s, const sim::Scene& scene, const sim:
     e.z() = WrapAngle(e.z());
     sum += e;
     ++*valid;
+    if (o.hypotheses.front().calibration_sensitivity) {
+      sens += *o.hypotheses.front().calibration_sensitivity;
+      ++with_sens;
+    }
   }
+  if (reported_sensitivity != nullptr)
+    *reported_sensitivity = with_sens > 0 ? Eigen::Matrix<double, 3, 4>(sens / with_sens)
+                                          : Eigen::Matrix<double, 3, 4>::Constant(std::nan(""));
   return *valid > 0 ? Eigen::Vector3d(sum / *valid) : Eigen::Vector3d::Constant(std::nan(""));
 }
 
@@ -69,11 +78,12 @@ int Run(const Options& o) {
   const double sigma[4] = {n.baseline_sigma_m, n.tilt_sigma_rad, n.focal_sigma_px, n.yaw_sigma_rad};
   std::printf(
       "palletdock calibration-response: scenario %s, %d frames per case, each parameter off by %.1f sigma,\n"
-      "  pallet at lateral %.3f m, yaw %.1f deg; perception's mean pose change against the model's S delta_c\n"
+      "  pallet at lateral %.3f m, yaw %.1f deg; perception's mean pose change against the S delta_c that\n"
+      "  perception reports (its fit's own sensitivity, mean over the frames) and the model's\n"
       "  (mm, mm, mrad; the mean of %d frames has std about std_frame / sqrt(%d / 2) per difference)\n\n",
       s.name.c_str(), o.frames, o.sigmas, o.lateral_m, o.yaw_deg, o.frames, o.frames);
-  std::printf("%5s %-8s | %9s %9s %9s | %9s %9s %9s\n", "range", "param", "perc dx", "perc dy", "perc dth", "model dx",
-              "model dy", "model dth");
+  std::printf("%5s %-8s | %9s %9s %9s | %9s %9s %9s | %9s %9s %9s\n", "range", "param", "perc dx", "perc dy", "perc dth",
+              "rep dx", "rep dy", "rep dth", "model dx", "model dy", "model dth");
   nlohmann::json rows = nlohmann::json::array();
   for (const double r : ranges) {
     const Pose2 X{r, o.lateral_m, o.yaw_deg * kDeg};
@@ -91,18 +101,22 @@ int Run(const Options& o) {
       if (p == 2) tc.focal_error_px = d, tc.params.focal_px += d;
       if (p == 3) tc.yaw_error_rad = d, tc.params.mount_yaw_rad += d;
       int valid = 0;
-      const Eigen::Vector3d e = MeanError(s, scene, tc, perception, X, o.frames, o.seed, &valid);
+      Eigen::Matrix<double, 3, 4> reported_S;
+      const Eigen::Vector3d e = MeanError(s, scene, tc, perception, X, o.frames, o.seed, &valid, &reported_S);
       const Eigen::Vector3d got = e - e0;
       Eigen::Vector4d dc = Eigen::Vector4d::Zero();
       dc(p) = d;
       const Eigen::Vector3d want = S * dc;
-      std::printf("%5.2f %-8s | %9.3f %9.3f %9.3f | %9.3f %9.3f %9.3f\n", r, names[p], 1e3 * got(0), 1e3 * got(1),
-                  1e3 * got(2), 1e3 * want(0), 1e3 * want(1), 1e3 * want(2));
+      const Eigen::Vector3d rep = reported_S * dc;
+      std::printf("%5.2f %-8s | %9.3f %9.3f %9.3f | %9.3f %9.3f %9.3f | %9.3f %9.3f %9.3f\n", r, names[p], 1e3 * got(0),
+                  1e3 * got(1), 1e3 * got(2), 1e3 * rep(0), 1e3 * rep(1), 1e3 * rep(2), 1e3 * want(0), 1e3 * want(1),
+                  1e3 * want(2));
       rows.push_back({{"range_m", r},
                       {"parameter", names[p]},
                       {"offset", d},
                       {"valid_frames", std::min(valid, valid0)},
                       {"perception", {got(0), got(1), got(2)}},
+                      {"reported", {rep(0), rep(1), rep(2)}},
                       {"model", {want(0), want(1), want(2)}}});
     }
   }
@@ -119,7 +133,7 @@ int Run(const Options& o) {
 const CommandRegistration kRegistration("calibration-response", [](CLI::App& app, int* exit_code) {
   auto opts = std::make_shared<Options>();
   CLI::App* cmd = app.add_subcommand("calibration-response",
-                                     "perception's pose change per calibration error against the model's sensitivity");
+                                     "perception's pose change per calibration error against its reported and the model's sensitivity");
   cmd->add_option("--scenario", opts->scenario, "scenario file")->capture_default_str();
   cmd->add_option("--ranges", opts->ranges, "comma-separated ranges, m")->capture_default_str();
   cmd->add_option("--frames", opts->frames, "frames per case")->capture_default_str()->check(CLI::PositiveNumber);

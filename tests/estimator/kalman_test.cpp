@@ -245,6 +245,44 @@ TEST(Estimator, InitialisesFromTheFirstObservationWithTheCalibrationTerm) {
   EXPECT_LT((est.consider_cross()[0].leftCols<4>() + S * var.asDiagonal()).norm(), 1e-15);
 }
 
+// A hypothesis that carries its fit's own calibration sensitivity is fused with that,
+// not with the model's: the calibration term and the cross-covariance follow it.
+TEST(Estimator, UsesTheHypothesisOwnCalibrationSensitivity) {
+  const MeasurementModel model(CameraParams{}, PalletDescription{}, SensorNoise{});
+  const Eigen::Matrix3d R = Eigen::Vector3d(1e-6, 4e-6, 1e-5).asDiagonal();
+  Observation obs;
+  obs.time_s = 1.0;
+  obs.status = ObservationStatus::kOk;
+  obs.hypotheses = {{{2.0, 0.05, 0.03}, R, 0.0, "R-M-L", {0, 1, 2}}};
+  Estimator with_model(EstimatorOptions{}, std::nullopt, &model);
+  with_model.Update(obs);
+  const Eigen::Matrix<double, 3, 4> S = model.CalibrationSensitivity({2.0, 0.05, 0.03});
+  Eigen::Matrix<double, 3, 4> own = 1.5 * S;
+  own(1, 1) = 4.0;  // a tilt that moves y, which the model's sensitivity does not say
+  obs.hypotheses[0].calibration_sensitivity = own;
+  Estimator with_own(EstimatorOptions{}, std::nullopt, &model);
+  with_own.Update(obs);
+  const SensorNoise& n = model.noise();
+  const Eigen::Vector4d var(n.baseline_sigma_m * n.baseline_sigma_m, n.tilt_sigma_rad * n.tilt_sigma_rad,
+                            n.focal_sigma_px * n.focal_sigma_px, n.yaw_sigma_rad * n.yaw_sigma_rad);
+  const Eigen::Matrix3d expected_change =
+      own * var.asDiagonal() * own.transpose() - S * var.asDiagonal() * S.transpose();
+  const Eigen::Matrix3d change = with_own.belief().mixture.components[0].gaussian.covariance -
+                                 with_model.belief().mixture.components[0].gaussian.covariance;
+  EXPECT_LT((change - expected_change).norm(), 1e-12 * expected_change.norm());
+  EXPECT_LT((with_own.consider_cross()[0].leftCols<4>() + own * var.asDiagonal()).norm(), 1e-15);
+  // A non-finite sensitivity is refused, naming the field.
+  obs.hypotheses[0].calibration_sensitivity->operator()(2, 3) = std::nan("");
+  Estimator bad(EstimatorOptions{}, std::nullopt, &model);
+  try {
+    bad.Update(obs);
+    FAIL() << "accepted a NaN sensitivity";
+  } catch (const ValidationError& e) {
+    EXPECT_EQ(e.field(), "observation.hypotheses[0].calibration_sensitivity");
+  }
+  EXPECT_FALSE(bad.initialised());
+}
+
 
 // Frames at one posture share the part of their error that the pixel grid fixes
 // (MeasurementPrediction::per_posture, B): k of them, each with covariance R, carry the

@@ -18,6 +18,28 @@ planner::Plan OptimisedPlan() {
   return policy->MakePlan(b);
 }
 
+// The paper policy's plan carries the seed's 3-sigma check through the wire; a value
+// outside [0, 10] is refused at the boundary, naming the field.
+TEST(PlanCodec, CheckSigmasRoundTripsAndIsValidated) {
+  const Scenario sc = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/default.json");
+  const planner::WorldModel world(sc);
+  auto policy = planner::MakePolicy("paper", world);
+  GaussianMixture b;
+  b.components.push_back({1.0, {Eigen::Vector3d(3.9, 0.02, 0.05), Eigen::Vector3d(1e-4, 1e-5, 2e-5).asDiagonal()}, ""});
+  const planner::Plan p = policy->MakePlan(b);
+  ASSERT_EQ(p.spec.check_sigmas, 3.0);
+  v1::Plan m = PlanToProto(p);
+  proto::ValidatePlan(m, {}, "plan");
+  EXPECT_EQ(PlanFromProto(m).spec.check_sigmas, 3.0);
+  m.set_check_sigmas(-1.0);
+  try {
+    proto::ValidatePlan(m, {}, "plan");
+    FAIL() << "accepted check_sigmas -1";
+  } catch (const ValidationError& e) {
+    EXPECT_EQ(e.field(), "plan.check_sigmas");
+  }
+}
+
 TEST(PlanCodec, RoundTripsEveryFieldOfAPlannerPlanExactly) {
   const planner::Plan p = OptimisedPlan();
   ASSERT_FALSE(p.spec.stops.empty());
@@ -34,6 +56,7 @@ TEST(PlanCodec, RoundTripsEveryFieldOfAPlannerPlanExactly) {
   EXPECT_EQ(q.spec.check_at_dock, p.spec.check_at_dock);
   EXPECT_EQ(q.spec.dock_frames, p.spec.dock_frames);
   EXPECT_EQ(q.spec.dock_risk, p.spec.dock_risk);
+  EXPECT_EQ(q.spec.check_sigmas, p.spec.check_sigmas);
   EXPECT_EQ(q.next_target_V.Vector(), p.next_target_V.Vector());
   EXPECT_EQ(q.next_frames, p.next_frames);
   EXPECT_EQ(q.predicted_failure, p.predicted_failure);

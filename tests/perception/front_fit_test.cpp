@@ -126,6 +126,53 @@ TEST(FrontFit, FitsBlockWidthsWithAPriorWithoutBiasingThePose) {
   EXPECT_LT(std::abs(r.X_VP.y - truth.y), std::abs(fixed.X_VP.y - truth.y) + 1e-9);
 }
 
+// The fit's calibration sensitivity predicts what a calibration error does to it:
+// noise-free features drawn through a camera off by one sigma of each calibration
+// parameter (and all four together), fitted with the nominal camera, move the pose by
+// S delta up to the second-order term. That term is the first-order one times about
+// delta / (the parameter's scale): under 1e-3 of it for these sigmas (tilt 1.7e-4 rad
+// against the 5-degree view, baseline 1e-4 of 0.15 m, focal 1 of 1400 px); the
+// tolerance is 2 % of |S delta| plus 1e-7 (the solver's) plus the mount yaw's own
+// second-order term, x delta_yaw^2 / 2, where its first-order one is zero (x).
+class FrontFitCalibration : public ::testing::TestWithParam<Pose2> {};
+
+TEST_P(FrontFitCalibration, SensitivityPredictsThePoseChangeACalibrationErrorCauses) {
+  const MeasurementModel m = Model();
+  const Pose2 truth = GetParam();
+  const SensorNoise sigmas;  // the default calibration sigmas
+  const double sd[4] = {sigmas.baseline_sigma_m, sigmas.tilt_sigma_rad, sigmas.focal_sigma_px, sigmas.yaw_sigma_rad};
+  for (int k = 0; k <= 4; ++k) {  // each parameter alone, then all four
+    Eigen::Vector4d delta = Eigen::Vector4d::Zero();
+    for (int q = 0; q < 4; ++q)
+      if (k == 4 || q == k) delta(q) = (q % 2 == 0 ? 1.0 : -1.0) * sd[q];
+    CameraParams true_camera = m.camera().params();
+    true_camera.baseline_m += delta(0);
+    true_camera.tilt_rad += delta(1);
+    true_camera.focal_px += delta(2);
+    true_camera.mount_yaw_rad += delta(3);
+    const MeasurementModel seen(true_camera, m.pallet(), m.noise());
+    const FrameView view = seen.View(truth);
+    ASSERT_TRUE(view.all_blocks_visible) << view.reason;
+    std::vector<StripeSample> s;
+    std::vector<EdgeFeature> e;
+    for (const BlockView& bv : view.blocks) {
+      for (std::size_t j = 0; j < bv.columns.size(); ++j) s.push_back({bv.columns[j], bv.rows[j], bv.block});
+      for (int side = 0; side < 2; ++side) e.push_back({bv.edge_uv[side].x(), bv.block, side, EdgeKind::kOuterCorner});
+    }
+    const FrontFitResult r = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, truth);
+    ASSERT_EQ(r.status, FrontFitStatus::kOk) << r.message;
+    ASSERT_TRUE(r.has_calibration_sensitivity);
+    const Eigen::Vector3d predicted = r.calibration_sensitivity * delta;
+    const Eigen::Vector3d actual = r.X_VP.Vector() - truth.Vector();
+    for (int a = 0; a < 3; ++a)
+      EXPECT_NEAR(actual(a), predicted(a), 0.02 * std::abs(predicted(a)) + 1e-7 + truth.x * delta(3) * delta(3))
+          << "parameter " << k << ", axis " << a << " at " << truth.x << " m";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(WorkingRange, FrontFitCalibration,
+                         ::testing::Values(Pose2{1.2, 0.0, 0.0}, Pose2{2.5, 0.05, 0.15}, Pose2{3.8, -0.1, -0.2}));
+
 TEST(FrontFit, ReportsUnobservableWhenOneBlockFaceHasNoEdges) {
   const MeasurementModel m = Model();
   const Pose2 truth{2.0, 0.0, 0.0};

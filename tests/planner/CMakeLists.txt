@@ -1,1 +1,1 @@
-palletdock_tests_in_folder(LIBS palletdock::planner)
+palletdock_tests_in_folder(LIBS palletdock::planner palletdock::estimator)

@@ -37,6 +37,9 @@ Observation AnObservation() {
   h.label = "R-M-L";
   h.segment_of_block = {0, 1, -1};
   o.hypotheses = {h, h};
+  Eigen::Matrix<double, 3, 4> sens;
+  sens << 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.5;
+  o.hypotheses[0].calibration_sensitivity = sens;  // the second hypothesis has none
   o.hypotheses[1].label = "M-L";
   o.processing_time_s = 0.012;
   return o;
@@ -104,6 +107,18 @@ TEST(Codec, ObservationRoundTripsExactly) {
   EXPECT_EQ(r.hypotheses[0].covariance, o.hypotheses[0].covariance);
   EXPECT_EQ(r.hypotheses[0].log_likelihood, -12.25);
   EXPECT_EQ(r.hypotheses[0].segment_of_block, (std::vector<int>{0, 1, -1}));
+  ASSERT_TRUE(r.hypotheses[0].calibration_sensitivity.has_value());
+  EXPECT_EQ(*r.hypotheses[0].calibration_sensitivity, *o.hypotheses[0].calibration_sensitivity);
+  EXPECT_FALSE(r.hypotheses[1].calibration_sensitivity.has_value());
+}
+
+TEST(Codec, CalibrationSensitivityOfWrongSizeOrNotFiniteIsNamed) {
+  v1::Envelope e = Wrap("t", AnObservation());
+  e.mutable_observation()->mutable_hypotheses(0)->mutable_calibration_sensitivity()->RemoveLast();
+  ExpectRejected(e, "observation.hypotheses[0].calibration_sensitivity", "has 11 values; expected 12 or none");
+  v1::Envelope n = Wrap("t", AnObservation());
+  n.mutable_observation()->mutable_hypotheses(0)->set_calibration_sensitivity(5, std::nan(""));
+  ExpectRejected(n, "observation.hypotheses[0].calibration_sensitivity[5]", "nan");
 }
 
 TEST(Codec, EveryObservationStatusMapsToItself) {
