@@ -227,6 +227,7 @@ void Estimator::Predict(const Control& u, const Eigen::Matrix3d& Q_u, double dt_
     if (moved) next.cross[i].rightCols<3>().setZero();
   }
   if (moved) next.posture_b.reset();
+  if (moved && next.gated_streak > 0) next.gated_streak_moved = true;
   next.belief.time_s += dt_s;
   if (!next.belief.mixture.components.empty()) next.belief.roi = next.belief.mixture.MomentMatched();
   state_ = std::move(next);
@@ -266,6 +267,7 @@ void Estimator::Initialise(const Observation& o, const std::vector<double>& log_
   s->belief.lost_reason.clear();
   s->misses = 0;
   s->gated_streak = 0;
+  s->gated_streak_moved = false;
 }
 
 UpdateSummary Estimator::Update(const Observation& o) {
@@ -378,7 +380,8 @@ UpdateSummary Estimator::Update(const Observation& o) {
     summary.message = "every hypothesis (" + std::to_string(o.hypotheses.size()) + ") gated out (smallest d2 " +
                       FormatNumber(smallest_d2) + " > gate " + FormatNumber(gate_d2_) + ")";
     if (o.status == ObservationStatus::kOk) ++next.gated_streak;
-    if (options_.reinitialise_after_gated > 0 && next.gated_streak >= options_.reinitialise_after_gated) {
+    if (options_.reinitialise_after_gated > 0 && next.gated_streak >= options_.reinitialise_after_gated &&
+        next.gated_streak_moved) {
       const int streak = next.gated_streak;
       Initialise(o, log_p, &next);
       summary.outcome = UpdateSummary::Outcome::kReinitialised;
@@ -412,6 +415,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
   next.belief.roi = next.belief.mixture.MomentMatched();
   next.misses = 0;
   next.gated_streak = 0;
+  next.gated_streak_moved = false;
   next.belief.lost = false;
   next.belief.lost_reason.clear();
   state_ = std::move(next);

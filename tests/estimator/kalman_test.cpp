@@ -180,9 +180,10 @@ TEST(Estimator, FramesWithoutAPalletPredictOnlyAndFlagTheTrackLostAfterNMisses) 
   EXPECT_EQ(est.belief().mixture.components[0].gaussian.mean, Eigen::Vector3d(6.0, 1.0, 0.5));
 }
 
-// Unambiguous poses gated out reinitialise_after_gated times in a row restart the track
-// from the last of them; an ambiguous one is gated without counting, and an update in
-// between resets the count.
+// Unambiguous poses gated out reinitialise_after_gated times in a row, at two postures
+// at least, restart the track from the last of them; frames at one posture alone do not
+// (a misreading repeats there), an ambiguous one is gated without counting, and an
+// update in between resets the count.
 TEST(Estimator, ReinitialisesAfterConsecutiveGatedOutObservations) {
   EstimatorOptions o = LinearOptions();
   o.reinitialise_after_gated = 2;
@@ -199,14 +200,18 @@ TEST(Estimator, ReinitialisesAfterConsecutiveGatedOutObservations) {
   EXPECT_EQ(est.Update(near).outcome, UpdateSummary::Outcome::kUpdated);  // resets the count
   far.time_s = 2.0;
   EXPECT_EQ(est.Update(far).outcome, UpdateSummary::Outcome::kAllGated);
+  far.time_s = 2.5;
+  EXPECT_EQ(est.Update(far).outcome, UpdateSummary::Outcome::kAllGated);  // the same posture: not yet
   Observation ambiguous = far;
   ambiguous.status = ObservationStatus::kAmbiguous;
   ambiguous.time_s = 3.0;
   EXPECT_EQ(est.Update(ambiguous).outcome, UpdateSummary::Outcome::kAllGated);  // not counted
+  // A move of 1 mm (the far pose moves with it, still far outside the gate).
+  est.Predict(Control{0.001, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-12, 0.5);
   far.time_s = 4.0;
   const UpdateSummary s = est.Update(far);
   EXPECT_EQ(s.outcome, UpdateSummary::Outcome::kReinitialised);
-  EXPECT_NE(s.message.find("2 observations in a row: reinitialised from 1 hypotheses"), std::string::npos) << s.message;
+  EXPECT_NE(s.message.find("3 observations in a row: reinitialised from 1 hypotheses"), std::string::npos) << s.message;
   ASSERT_EQ(est.belief().mixture.components.size(), 1u);
   EXPECT_EQ(est.belief().mixture.components[0].label, "R-M-L");
   EXPECT_EQ(est.belief().mixture.components[0].gaussian.mean, Eigen::Vector3d(6.0, 1.0, 0.5));

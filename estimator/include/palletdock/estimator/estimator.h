@@ -67,9 +67,11 @@ struct EstimatorOptions {
   /// When the track is lost, the next observation with a pose reinitialises from it.
   bool reinitialise_when_lost{true};
   /// Reinitialise from the observation when every hypothesis of this many consecutive
-  /// unambiguous observations (status ok) was gated out: the track, not perception, is
-  /// then the likelier to be wrong (a calibration error the linear sensitivity does not
-  /// describe can carry it several sigma off, docs/estimator.md). 0: never.
+  /// unambiguous observations (status ok), taken at two postures at least (a move in
+  /// between), was gated out: the track, not perception, is then the likelier to be
+  /// wrong (a calibration error the linear sensitivity does not describe can carry it
+  /// several sigma off, docs/estimator.md). A misreading of the scene repeats at one
+  /// posture, so frames from one posture alone do not count. 0: never.
   int reinitialise_after_gated{2};
   SystematicNoise systematic{SystematicNoise::kConsider};
   /// Extra process noise added per second of prediction, diagonal (m^2/s, m^2/s, rad^2/s).
@@ -145,7 +147,8 @@ class Estimator {
     // posture's first frame (the same error for every frame there) and cleared by a move.
     std::optional<Eigen::Matrix3d> posture_b{};
     int misses{0};
-    int gated_streak{0};  // consecutive ok observations gated out entirely
+    int gated_streak{0};         // consecutive ok observations gated out entirely
+    bool gated_streak_moved{false};  // a move happened within the streak
   };
   // Components from an observation's hypotheses alone.
   void Initialise(const Observation& observation, const std::vector<double>& log_p, State* s) const;
