@@ -136,10 +136,19 @@ TEST(Estimator, WeightsFollowThePredictiveLikelihood) {
   EXPECT_LT((est.belief().roi.mean - mm.mean).norm(), 1e-15);
 }
 
+// The prior of the track tests, and an unambiguous pose far outside its gate.
+Gaussian3 TrackPrior() { return {{4.0, 0.0, 0.0}, Eigen::Vector3d(0.01, 0.01, 0.04).asDiagonal()}; }
+Observation FarPose() {
+  Observation far;
+  far.status = ObservationStatus::kOk;
+  far.hypotheses = {{{6.0, 1.0, 0.5}, Eigen::Matrix3d::Identity() * 1e-4, 0.0, "R-M-L", {}}};
+  return far;
+}
+
 TEST(Estimator, FramesWithoutAPalletPredictOnlyAndFlagTheTrackLostAfterNMisses) {
   EstimatorOptions o = LinearOptions();
   o.max_consecutive_misses = 3;
-  const Gaussian3 prior{{4.0, 0.0, 0.0}, Eigen::Vector3d(0.01, 0.01, 0.04).asDiagonal()};
+  const Gaussian3 prior = TrackPrior();
   Estimator est(o, prior);
   Observation none;
   none.status = ObservationStatus::kNoPalletInView;
@@ -158,10 +167,8 @@ TEST(Estimator, FramesWithoutAPalletPredictOnlyAndFlagTheTrackLostAfterNMisses) 
   EXPECT_EQ(est.belief().lost_reason, "3 consecutive frames without an update (last: no_pallet_in_view)");
 
   // A pose far outside the gate: still lost; then a pose reinitialises the track.
-  Observation far;
+  Observation far = FarPose();
   far.time_s = 3.0;
-  far.status = ObservationStatus::kOk;
-  far.hypotheses = {{{6.0, 1.0, 0.5}, Eigen::Matrix3d::Identity() * 1e-4, 0.0, "R-M-L", {}}};
   o.reinitialise_when_lost = false;
   o.reinitialise_after_gated = 0;
   Estimator est2(o, prior);
@@ -187,11 +194,8 @@ TEST(Estimator, FramesWithoutAPalletPredictOnlyAndFlagTheTrackLostAfterNMisses) 
 TEST(Estimator, ReinitialisesAfterConsecutiveGatedOutObservations) {
   EstimatorOptions o = LinearOptions();
   o.reinitialise_after_gated = 2;
-  const Gaussian3 prior{{4.0, 0.0, 0.0}, Eigen::Vector3d(0.01, 0.01, 0.04).asDiagonal()};
-  Estimator est(o, prior);
-  Observation far;
-  far.status = ObservationStatus::kOk;
-  far.hypotheses = {{{6.0, 1.0, 0.5}, Eigen::Matrix3d::Identity() * 1e-4, 0.0, "R-M-L", {}}};
+  Estimator est(o, TrackPrior());
+  Observation far = FarPose();
   Observation near = far;
   near.hypotheses[0].X_VP = {4.0, 0.0, 0.0};
   far.time_s = 0.0;
