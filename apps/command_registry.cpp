@@ -42,4 +42,15 @@ std::vector<double> ParseRanges(const std::string& text, const std::string& fiel
   return out;
 }
 
+void AddPosedFramesOptions(CLI::App* cmd, PosedFramesOptions* o, const std::string& frames_help,
+                           const std::string& seed_help) {
+  cmd->add_option("--scenario", o->scenario, "scenario file")->capture_default_str();
+  cmd->add_option("--ranges", o->ranges, "comma-separated ranges, m")->capture_default_str();
+  cmd->add_option("--frames", o->frames, frames_help)->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--lateral", o->lateral_m, "lateral offset of the pallet, m")->capture_default_str();
+  cmd->add_option("--yaw", o->yaw_deg, "pallet yaw, deg")->capture_default_str();
+  cmd->add_option("--seed", o->seed, seed_help)->capture_default_str();
+  cmd->add_option("--json", o->json_out, "also write the results as JSON");
+}
+
 }  // namespace palletdock::apps

@@ -23,17 +23,11 @@ namespace {
 
 constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
-struct Options {
-  std::string scenario{"scenarios/default.json"};
-  std::string ranges{"1,1.5,2,2.5,3,3.5,4"};
-  int frames{200};
-  double lateral_m{0.0};
-  double yaw_deg{0.0};
-  std::uint64_t seed{1};
+struct Options : PosedFramesOptions {
+  Options() : PosedFramesOptions("1,1.5,2,2.5,3,3.5,4", 200, 1) {}
   std::string roi{"prior"};
   bool calibration_error{false};
   double jitter_m{0.003};
-  std::string json_out{};
 };
 
 double LogSlope(const std::vector<double>& x, const std::vector<double>& y) {
@@ -169,12 +163,7 @@ int Run(const Options& o) {
 const CommandRegistration kRegistration("accuracy", [](CLI::App& app, int* exit_code) {
   auto opts = std::make_shared<Options>();
   CLI::App* cmd = app.add_subcommand("accuracy", "perception on rendered frames against the Cramer-Rao bound");
-  cmd->add_option("--scenario", opts->scenario, "scenario file")->capture_default_str();
-  cmd->add_option("--ranges", opts->ranges, "comma-separated ranges, m")->capture_default_str();
-  cmd->add_option("--frames", opts->frames, "frames per range")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--lateral", opts->lateral_m, "lateral offset of the pallet, m")->capture_default_str();
-  cmd->add_option("--yaw", opts->yaw_deg, "pallet yaw, deg")->capture_default_str();
-  cmd->add_option("--seed", opts->seed, "seed of scenes, cameras and noise")->capture_default_str();
+  AddPosedFramesOptions(cmd, opts.get(), "frames per range", "seed of scenes, cameras and noise");
   cmd->add_option("--roi", opts->roi,
                   "prior: ROI from a prediction off the truth by N(0, diag(3 cm, 3 cm, 2 deg)^2); "
                   "band: the whole 1-4 m band")
@@ -185,7 +174,6 @@ const CommandRegistration kRegistration("accuracy", [](CLI::App& app, int* exit_
       ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--calibration-error", opts->calibration_error,
                 "render with the scenario's calibration error (off: the CRLB study)");
-  cmd->add_option("--json", opts->json_out, "also write the results as JSON");
   cmd->callback([opts, exit_code] { *exit_code = Run(*opts); });
 });
 

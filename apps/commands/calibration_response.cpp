@@ -21,15 +21,9 @@ namespace {
 
 constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
-struct Options {
-  std::string scenario{"scenarios/default.json"};
-  std::string ranges{"1,2.5,4"};
-  int frames{40};
+struct Options : PosedFramesOptions {
+  Options() : PosedFramesOptions("1,2.5,4", 40, 5) {}
   double sigmas{5.0};
-  double lateral_m{0.0};
-  double yaw_deg{0.0};
-  std::uint64_t seed{5};
-  std::string json_out{};
 };
 
 // The mean pose error of the best hypothesis over `frames` frames rendered with `camera`.
@@ -134,16 +128,10 @@ const CommandRegistration kRegistration("calibration-response", [](CLI::App& app
   auto opts = std::make_shared<Options>();
   CLI::App* cmd = app.add_subcommand("calibration-response",
                                      "perception's pose change per calibration error against its reported and the model's sensitivity");
-  cmd->add_option("--scenario", opts->scenario, "scenario file")->capture_default_str();
-  cmd->add_option("--ranges", opts->ranges, "comma-separated ranges, m")->capture_default_str();
-  cmd->add_option("--frames", opts->frames, "frames per case")->capture_default_str()->check(CLI::PositiveNumber);
+  AddPosedFramesOptions(cmd, opts.get(), "frames per case", "seed of the scene and the noise");
   cmd->add_option("--sigmas", opts->sigmas, "each parameter's offset, in its calibration sigmas")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
-  cmd->add_option("--lateral", opts->lateral_m, "lateral offset of the pallet, m")->capture_default_str();
-  cmd->add_option("--yaw", opts->yaw_deg, "pallet yaw, deg")->capture_default_str();
-  cmd->add_option("--seed", opts->seed, "seed of the scene and the noise")->capture_default_str();
-  cmd->add_option("--json", opts->json_out, "also write the results as JSON");
   cmd->callback([opts, exit_code] { *exit_code = Run(*opts); });
 });
 
