@@ -1,6 +1,8 @@
 #include "command_registry.h"
 
 #include <cmath>
+#include <cstdio>
+#include <fstream>
 #include <map>
 #include <sstream>
 
@@ -51,6 +53,13 @@ void AddPosedFramesOptions(CLI::App* cmd, PosedFramesOptions* o, const std::stri
   cmd->add_option("--yaw", o->yaw_deg, "pallet yaw, deg")->capture_default_str();
   cmd->add_option("--seed", o->seed, seed_help)->capture_default_str();
   cmd->add_option("--json", o->json_out, "also write the results as JSON");
+}
+
+void WriteOutputFile(const std::string& path, const std::string& text, const std::string& field) {
+  std::ofstream out(path);
+  out << text;
+  if (!out) throw ValidationError(field, "cannot write '" + path + "'");
+  std::printf("wrote %s\n", path.c_str());
 }
 
 }  // namespace palletdock::apps

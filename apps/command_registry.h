@@ -43,6 +43,10 @@ struct PosedFramesOptions {
 void AddPosedFramesOptions(CLI::App* cmd, PosedFramesOptions* o, const std::string& frames_help,
                            const std::string& seed_help);
 
+/// Writes `text` to `path` and says so on stdout ("wrote PATH").
+/// @throws ValidationError naming `field` when the file cannot be written.
+void WriteOutputFile(const std::string& path, const std::string& text, const std::string& field);
+
 /// "1,1.5,2" -> {1, 1.5, 2}: comma-separated positive ranges in metres.
 /// @throws ValidationError naming `field` and the item that is not one.
 std::vector<double> ParseRanges(const std::string& text, const std::string& field);

@@ -154,8 +154,7 @@ int Run(const Options& o) {
                              {"lateral_m", o.lateral_m}, {"yaw_rad", o.yaw_deg * kDeg},
                              {"seed", o.seed},           {"calibration_error", o.calibration_error},
                              {"ranges", rows},           {"exponents", {{"x", ex}, {"y", ey}, {"theta", et}}}};
-    std::ofstream(o.json_out) << out.dump(2) << "\n";
-    std::printf("wrote %s\n", o.json_out.c_str());
+    WriteOutputFile(o.json_out, out.dump(2) + "\n", "--json");
   }
   return 0;
 }

@@ -101,8 +101,7 @@ int Run(const Options& o) {
   }
   std::printf("\nratio = predicted / empirical; the goal is within [1/1.5, 1.5] where empirical lies in [1e-3, 0.5]\n");
   if (!o.json_out.empty()) {
-    std::ofstream(o.json_out) << nlohmann::json{{"scenario", s.name}, {"plans", plans}}.dump(2) << "\n";
-    std::printf("wrote %s\n", o.json_out.c_str());
+    WriteOutputFile(o.json_out, nlohmann::json{{"scenario", s.name}, {"plans", plans}}.dump(2) + "\n", "--json");
   }
   return 0;
 }

@@ -115,11 +115,8 @@ int Run(const Options& o) {
     }
   }
   if (!o.json_out.empty()) {
-    std::ofstream(o.json_out) << nlohmann::json{{"scenario", s.name}, {"frames", o.frames}, {"sigmas", o.sigmas},
-                                                {"rows", rows}}
-                                     .dump(2)
-                              << "\n";
-    std::printf("wrote %s\n", o.json_out.c_str());
+    const nlohmann::json out{{"scenario", s.name}, {"frames", o.frames}, {"sigmas", o.sigmas}, {"rows", rows}};
+    WriteOutputFile(o.json_out, out.dump(2) + "\n", "--json");
   }
   return 0;
 }

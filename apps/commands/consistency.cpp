@@ -80,10 +80,7 @@ int Run(const Options& o) {
                    {"complete_association_offered", c.complete_offered}};
     j["seconds"] = wall;
     j["refused_moves"] = motion.refused();
-    std::ofstream out(o.json_out);
-    out << j.dump(2) << "\n";
-    if (!out) throw ValidationError("--json", "cannot write '" + o.json_out + "'");
-    std::printf("wrote %s\n", o.json_out.c_str());
+    WriteOutputFile(o.json_out, j.dump(2) + "\n", "--json");
   }
   return 0;
 }

@@ -61,8 +61,7 @@ int Run(const Options& o) {
   }
   std::printf("\n(mm for x and y, mrad for theta; the docking columns include the calibration term)\n");
   if (!o.json_out.empty()) {
-    std::ofstream(o.json_out) << nlohmann::json{{"scenario", s.name}, {"ranges", rows}}.dump(2) << "\n";
-    std::printf("wrote %s\n", o.json_out.c_str());
+    WriteOutputFile(o.json_out, nlohmann::json{{"scenario", s.name}, {"ranges", rows}}.dump(2) + "\n", "--json");
   }
   return 0;
 }

@@ -71,7 +71,7 @@ int Run(const Options& o) {
                         {"lambda", o.lambda},
                         {"algorithm", o.algorithm},
                         {"evaluations", p.evaluations}};
-    std::ofstream(o.json_out) << j.dump(2) << "\n";
+    WriteOutputFile(o.json_out, j.dump(2) + "\n", "--json");
   }
   return p.decision == planner::Decision::kAbort ? 3 : 0;
 }

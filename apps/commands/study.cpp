@@ -62,18 +62,12 @@ class ProgressBar {
   std::chrono::steady_clock::time_point start_{std::chrono::steady_clock::now()};
 };
 
-void Write(const std::string& path, const std::string& text) {
-  std::ofstream out(path);
-  out << text;
-  if (!out) throw ValidationError("output", "cannot write '" + path + "'");
-  std::printf("wrote %s\n", path.c_str());
-}
 
 void Outputs(const Scenario* scenario, const mission::StudyResult& result, const std::string& json_out,
              const std::string& csv_out, const std::string& plots_dir) {
   std::printf("%s", mission::StudyTable(result).c_str());
-  if (!json_out.empty()) Write(json_out, mission::StudyToJson(result).dump(1) + "\n");
-  if (!csv_out.empty()) Write(csv_out, mission::StudyCsv(result));
+  if (!json_out.empty()) WriteOutputFile(json_out, mission::StudyToJson(result).dump(1) + "\n", "--json");
+  if (!csv_out.empty()) WriteOutputFile(csv_out, mission::StudyCsv(result), "--csv");
   if (!plots_dir.empty()) {
     if (scenario == nullptr) throw ValidationError("plots", "needs --scenario (the cross-range figure is of a scenario)");
     for (const std::string& p : mission::WriteStudyPlots(*scenario, result, plots_dir)) std::printf("wrote %s\n", p.c_str());
