@@ -61,6 +61,8 @@ void ValidateObservation(const Observation& o, double belief_time_s) {
     ValidateCovariance(h.covariance, f + ".covariance");
     if (h.calibration_sensitivity && !h.calibration_sensitivity->allFinite())
       throw ValidationError(f + ".calibration_sensitivity", "has a non-finite value");
+    if (h.size_sensitivity && !h.size_sensitivity->allFinite())
+      throw ValidationError(f + ".size_sensitivity", "has a non-finite value");
   }
 }
 
@@ -141,9 +143,11 @@ Estimator::Estimator(const EstimatorOptions& options, const std::optional<Gaussi
                           std::string("treatment '") + ToString(options_.systematic) + "' needs a measurement model");
   if (model_ != nullptr && model_->noise().calibration_error) {
     const SensorNoise& n = model_->noise();
-    calibration_variance_ << n.baseline_sigma_m * n.baseline_sigma_m, n.tilt_sigma_rad * n.tilt_sigma_rad,
+    consider_variance_.head<4>() << n.baseline_sigma_m * n.baseline_sigma_m, n.tilt_sigma_rad * n.tilt_sigma_rad,
         n.focal_sigma_px * n.focal_sigma_px, n.yaw_sigma_rad * n.yaw_sigma_rad;
   }
+  if (model_ != nullptr && options_.systematic == SystematicNoise::kConsider)
+    consider_variance_.tail<kSizeParameters>().setConstant(model_->pallet().wear_sigma_m * model_->pallet().wear_sigma_m);
   gate_d2_ = ChiSquareQuantile(options_.gate_probability, 3.0);
   state_.belief.time_s = time_s;
   if (prior) {
@@ -178,7 +182,7 @@ const Eigen::Matrix3d& Estimator::PostureB(const Observation& o, State* s) const
       if (p.valid && !p.per_posture.isZero()) {
         const Eigen::Matrix3d Wm = SqrtPsd(p.random, /*inverse=*/true);
         const Eigen::Matrix3d M = Symmetric(Wm * p.per_posture * Wm);
-        const Eigen::Matrix3d Rh = SqrtPsd(h.covariance, /*inverse=*/false);
+        const Eigen::Matrix3d Rh = SqrtPsd(OwnCovariance(h, Sensitivity(h)), /*inverse=*/false);
         s->posture_b = Symmetric(Rh * M * Rh);
       }
     }
@@ -197,11 +201,26 @@ Eigen::Matrix3d Estimator::FrameCovariance(const Eigen::Matrix3d& R, const Eigen
   return Symmetric(B + rest);
 }
 
-Eigen::Matrix<double, 3, 4> Estimator::Sensitivity(const PoseHypothesis& h) const {
-  if (options_.systematic == SystematicNoise::kIgnore || calibration_variance_.isZero())
-    return Eigen::Matrix<double, 3, 4>::Zero();
-  if (h.calibration_sensitivity) return *h.calibration_sensitivity;
-  return model_->CalibrationSensitivity(h.X_VP);
+Estimator::Sensitivities Estimator::Sensitivity(const PoseHypothesis& h) const {
+  Sensitivities S = Sensitivities::Zero();
+  if (options_.systematic != SystematicNoise::kIgnore && !consider_variance_.head<4>().isZero())
+    S.leftCols<4>() = h.calibration_sensitivity ? *h.calibration_sensitivity : model_->CalibrationSensitivity(h.X_VP);
+  // Block sizes only as consider parameters (their variances are zero otherwise).
+  if (h.size_sensitivity && !consider_variance_.tail<kSizeParameters>().isZero())
+    S.rightCols<kSizeParameters>() = *h.size_sensitivity;
+  return S;
+}
+
+Eigen::Matrix3d Estimator::OwnCovariance(const PoseHypothesis& h, const Sensitivities& S) const {
+  const auto S_s = S.rightCols<kSizeParameters>();
+  if (S_s.isZero()) return h.covariance;
+  // R - S_s Sigma_s S_s^T is positive semi-definite for a linear fit (the MAP
+  // estimate's error is its noise part plus its prior part); its eigenvalues are kept
+  // above 1e-6 of R's largest against the rounding of a non-linear one.
+  const Eigen::Matrix3d shared = S_s * consider_variance_.tail<kSizeParameters>().asDiagonal() * S_s.transpose();
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(Symmetric(h.covariance - shared));
+  const double floor = 1e-6 * Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(h.covariance).eigenvalues().maxCoeff();
+  return Symmetric(es.eigenvectors() * es.eigenvalues().cwiseMax(floor).asDiagonal() * es.eigenvectors().transpose());
 }
 
 void Estimator::Predict(const Control& u, const Eigen::Matrix3d& Q_u, double dt_s, const Eigen::Matrix3d& Q_w) {
@@ -247,15 +266,15 @@ void Estimator::Initialise(const Observation& o, const std::vector<double>& log_
   for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
     const PoseHypothesis& h = o.hypotheses[j];
     const Eigen::Vector3d z = h.X_VP.Vector();
-    const Eigen::Matrix<double, 3, 4> S = Sensitivity(h);
-    const Eigen::Matrix<double, 3, 4> S_sigma = S * calibration_variance_.asDiagonal();
+    const Sensitivities S = Sensitivity(h);
+    const Sensitivities S_sigma = S * consider_variance_.asDiagonal();
     // x = z - S c - b - v: P = R + S Sigma_c S^T, P_xc = -S Sigma_c (kWhite: the first,
     // no cross), P_xb = -B (b the posture's common error, B its part of R).
     const Eigen::Matrix3d B = PostureB(o, s);
-    Gaussian3 g{z, Symmetric(FrameCovariance(h.covariance, B) + S_sigma * S.transpose())};
+    Gaussian3 g{z, Symmetric(FrameCovariance(OwnCovariance(h, S), B) + S_sigma * S.transpose())};
     mixture.components.push_back({std::exp(log_p[j]), g, ChildLabel("", h.label, j)});
     ConsiderCross cr = ConsiderCross::Zero();
-    if (options_.systematic == SystematicNoise::kConsider) cr.leftCols<4>() = -S_sigma;
+    if (options_.systematic == SystematicNoise::kConsider) cr.leftCols<kConsiderParameters>() = -S_sigma;
     cr.rightCols<3>() = -B;
     cross.push_back(cr);
   }
@@ -309,8 +328,12 @@ UpdateSummary Estimator::Update(const Observation& o) {
   // within the measurement error of the truth, rather than at a component's
   // prediction, which at the first update may be off by the prior's spread; S varies
   // with the posture enough (theta) for that to matter (docs/estimator.md).
-  std::vector<Eigen::Matrix<double, 3, 4>> sensitivity;
-  for (const PoseHypothesis& h : o.hypotheses) sensitivity.push_back(Sensitivity(h));
+  std::vector<Sensitivities> sensitivity;
+  std::vector<Eigen::Matrix3d> own;
+  for (const PoseHypothesis& h : o.hypotheses) {
+    sensitivity.push_back(Sensitivity(h));
+    own.push_back(OwnCovariance(h, sensitivity.back()));
+  }
   const Eigen::Matrix3d B = PostureB(o, &next);
   const auto& parents = next.belief.mixture.components;
   for (std::size_t i = 0; i < parents.size(); ++i) {
@@ -321,15 +344,15 @@ UpdateSummary Estimator::Update(const Observation& o) {
     const double log_w_parent = std::log(parent.weight);
     for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
       const PoseHypothesis& h = o.hypotheses[j];
-      const Eigen::Matrix<double, 3, 4>& S = sensitivity[j];
-      const Eigen::Matrix<double, 3, 4> S_sigma = S * calibration_variance_.asDiagonal();
+      const Sensitivities& S = sensitivity[j];
+      const Sensitivities S_sigma = S * consider_variance_.asDiagonal();
       const Eigen::Matrix3d systematic = S_sigma * S.transpose();
-      const Eigen::Matrix<double, 3, 4> C_c = C.leftCols<4>();
+      const Sensitivities C_c = C.leftCols<kConsiderParameters>();
       const Eigen::Matrix3d C_b = C.rightCols<3>();
       // Cov(x, z) and Cov(z): z = x + S c + b + v, b the posture's common error (its
       // covariance B is part of the hypothesis's R; its cross with x is C_b).
       Eigen::Matrix3d P_xz = P + C_b,
-                      S_inn = P + FrameCovariance(h.covariance, B) + C_b + C_b.transpose();
+                      S_inn = P + FrameCovariance(own[j], B) + C_b + C_b.transpose();
       if (consider) {
         P_xz += C_c * S.transpose();
         S_inn += C_c * S.transpose() + S * C_c.transpose() + systematic;
@@ -340,7 +363,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
       // Cov(z, [c b])^T = [C_c + S Sigma_c, C_b + B]: what the update takes from the
       // cross-covariance.
       ConsiderCross P_zc;
-      P_zc.leftCols<4>() = C_c + S_sigma;
+      P_zc.leftCols<kConsiderParameters>() = C_c + S_sigma;
       P_zc.rightCols<3>() = C_b + B;
       Eigen::Vector3d nu = h.X_VP.Vector() - m;
       nu.z() = WrapAngle(nu.z());
@@ -363,7 +386,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
       child.label = ChildLabel(parent.label, h.label, j);
       children.push_back(std::move(child));
       ConsiderCross child_c = C - K * P_zc;
-      if (!consider) child_c.leftCols<4>().setZero();
+      if (!consider) child_c.leftCols<kConsiderParameters>().setZero();
       child_cross.push_back(child_c);
       log_w.push_back(log_w_parent + log_detect - 0.5 * (d2 + log_det + 3.0 * log_2pi) + log_p[j]);
     }

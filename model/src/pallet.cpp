@@ -34,6 +34,8 @@ void PalletDescription::Validate(const std::string& name) const {
   positive("deck_thickness_m", deck_thickness_m);
   positive("length_m", length_m);
   positive("width_m", width_m);
+  if (!std::isfinite(wear_sigma_m) || wear_sigma_m < 0.0 || wear_sigma_m >= 0.02)
+    throw ValidationError(name + ".wear_sigma_m", "must be in [0, 0.02) (" + std::to_string(wear_sigma_m) + ")");
   if (row_x_m.empty() || row_x_m.front() != 0.0)
     throw ValidationError(name + ".row_x_m", "the first block row must be at x = 0 (the front face)");
   for (std::size_t i = 1; i < row_x_m.size(); ++i)

@@ -15,6 +15,8 @@ void FrontFitOptions::Validate(const std::string& name) const {
     throw ValidationError(name + ".huber_scale", "must be > 0 (" + std::to_string(huber_scale) + ")");
   if (!std::isfinite(width_prior_sigma_m) || width_prior_sigma_m < 0.0)
     throw ValidationError(name + ".width_prior_sigma_m", "must be >= 0 (" + std::to_string(width_prior_sigma_m) + ")");
+  if (!std::isfinite(bevel_prior_sigma_m) || bevel_prior_sigma_m < 0.0)
+    throw ValidationError(name + ".bevel_prior_sigma_m", "must be >= 0 (" + std::to_string(bevel_prior_sigma_m) + ")");
   if (max_iterations < 1)
     throw ValidationError(name + ".max_iterations", "must be >= 1 (" + std::to_string(max_iterations) + ")");
 }
@@ -71,17 +73,20 @@ struct StripeCost {
   }
 };
 
-/// Edge column residual of one block corner; the block's width is a parameter.
+/// Edge column residual of one block edge; the block's width and that side's bevel are
+/// parameters. The edge point is (depth_per_bevel * bevel, c -+ (w/2 - inset_per_bevel *
+/// bevel)) in the pallet frame (EdgeOffsets).
 struct EdgeCost {
   CameraConst cam;
-  double u_obs, center_y, sign, depth, inset, inv_sigma;
+  double u_obs, center_y, sign, depth_per_bevel, inset_per_bevel, inv_sigma;
 
   template <typename T>
-  bool operator()(const T* pose, const T* width, T* r) const {
+  bool operator()(const T* pose, const T* width, const T* bevel, T* r) const {
     using std::cos;
     using std::sin;
     const T c = cos(pose[2]), s = sin(pose[2]);
-    const T yp = center_y + sign * (0.5 * width[0] - inset);
+    const T depth = depth_per_bevel * bevel[0];
+    const T yp = center_y + sign * (0.5 * width[0] - inset_per_bevel * bevel[0]);
     T u_pred;
     cam.Project(pose[0] + c * depth - s * yp, pose[1] + s * depth + c * yp, &u_pred, static_cast<T*>(nullptr));
     r[0] = (u_obs - u_pred) * inv_sigma;
@@ -89,7 +94,8 @@ struct EdgeCost {
   }
 };
 
-struct WidthPrior {
+/// A block size (width or bevel) about its nominal value.
+struct SizePrior {
   double w0, inv_sigma;
   template <typename T>
   bool operator()(const T* w, T* r) const {
@@ -98,24 +104,24 @@ struct WidthPrior {
   }
 };
 
-// (depth along x, inset from the outer side) of an edge kind.
-std::pair<double, double> EdgeOffsets(const Block& b, EdgeKind kind) {
+// (depth along x, inset from the outer side) of an edge kind, per unit of its bevel.
+std::pair<double, double> EdgeOffsets(EdgeKind kind) {
   switch (kind) {
     case EdgeKind::kOuterCorner:
       return {0.0, 0.0};
     case EdgeKind::kBevelOuter:
-      return {b.bevel_m, 0.0};
+      return {1.0, 0.0};
     case EdgeKind::kFlatEnd:
-      return {0.0, b.bevel_m};
+      return {0.0, 1.0};
   }
   return {0.0, 0.0};
 }
 
 }  // namespace
 
-Eigen::Vector2d EdgePoint_P(const Block& block, double width_m, int side, EdgeKind kind) {
-  const auto [depth, inset] = EdgeOffsets(block, kind);
-  return {depth, block.center_y_m + (side == 0 ? -1.0 : 1.0) * (0.5 * width_m - inset)};
+Eigen::Vector2d EdgePoint_P(const Block& block, double width_m, double bevel_m, int side, EdgeKind kind) {
+  const auto [depth, inset] = EdgeOffsets(kind);
+  return {depth * bevel_m, block.center_y_m + (side == 0 ? -1.0 : 1.0) * (0.5 * width_m - inset * bevel_m)};
 }
 
 double PredictedStripeRow(const RangeCamera& camera, const PalletDescription& pallet, const Pose2& X_VP, int block,
@@ -148,7 +154,11 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   FrontFitResult out;
   out.X_VP = initial;
   out.block_widths_m.resize(n_blocks);
-  for (int j = 0; j < n_blocks; ++j) out.block_widths_m[j] = pallet.front_blocks[j].width_m;
+  out.block_bevels_m.resize(n_blocks);
+  for (int j = 0; j < n_blocks; ++j) {
+    out.block_widths_m[j] = pallet.front_blocks[j].width_m;
+    out.block_bevels_m[j] = {pallet.front_blocks[j].bevel_m, pallet.front_blocks[j].bevel_m};
+  }
   if (samples.size() < 3) {
     out.message = "only " + std::to_string(samples.size()) + " laser samples assigned to blocks";
     return out;
@@ -157,6 +167,7 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   const CameraConst cam(camera);
   double pose[3] = {initial.x, initial.y, initial.theta};
   std::vector<double> widths = out.block_widths_m;
+  std::vector<std::array<double, 2>> bevels = out.block_bevels_m;
   ceres::Problem::Options problem_options;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem problem(problem_options);
@@ -182,30 +193,52 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   for (std::size_t i = 0; i < samples.size(); ++i)
     stripe_ids.push_back(problem.AddResidualBlock(
         new ceres::AutoDiffCostFunction<StripeCost, 1, 3>(new StripeCost(stripe_cost(camera, i))), &loss, pose));
+  // A block's width is a parameter where it has an edge, a side's bevel where an edge
+  // is read on the bevel (its outer end or the flat face's end); fitted with their
+  // priors, or held at nominal.
   std::vector<bool> has_edge(n_blocks, false);
-  for (const EdgeFeature& e : edges) has_edge[e.block] = true;
+  std::vector<std::array<bool, 2>> has_bevel(n_blocks, {false, false});
+  for (const EdgeFeature& e : edges) {
+    has_edge[e.block] = true;
+    if (e.kind != EdgeKind::kOuterCorner) has_bevel[e.block][e.side] = true;
+  }
   const bool fit_widths = options.width_prior_sigma_m > 0.0;
-  for (int j = 0; j < n_blocks; ++j) {
-    if (!has_edge[j]) continue;
-    problem.AddParameterBlock(&widths[j], 1);
-    if (fit_widths) {
-      prior_ids.push_back(problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<WidthPrior, 1, 1>(
-              new WidthPrior{pallet.front_blocks[j].width_m, 1.0 / options.width_prior_sigma_m}),
-          nullptr, &widths[j]));
-    } else {
-      problem.SetParameterBlockConstant(&widths[j]);
+  const bool fit_bevels = options.bevel_prior_sigma_m > 0.0;
+  std::vector<double*> size_params;  // the fitted sizes, in the order of prior_ids
+  std::vector<double> size_nominal, size_sigma;
+  std::vector<int> size_column;  // PoseHypothesis::size_sensitivity's column of each
+  auto add_size = [&](double* v, double nominal, double sigma, bool fit, int column) {
+    problem.AddParameterBlock(v, 1);
+    if (!fit) {
+      problem.SetParameterBlockConstant(v);
+      return;
     }
+    problem.SetParameterLowerBound(v, 0, 0.0);
+    prior_ids.push_back(problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<SizePrior, 1, 1>(new SizePrior{nominal, 1.0 / sigma}), nullptr, v));
+    size_params.push_back(v);
+    size_nominal.push_back(nominal);
+    size_sigma.push_back(sigma);
+    size_column.push_back(column);
+  };
+  for (int j = 0; j < n_blocks; ++j) {
+    if (has_edge[j])
+      add_size(&widths[j], pallet.front_blocks[j].width_m, options.width_prior_sigma_m, fit_widths,
+               SizeWidthColumn(j));
+    for (int side = 0; side < 2; ++side)
+      if (has_edge[j])  // a bevel block for every edge's cost; constant unless read
+        add_size(&bevels[j][side], pallet.front_blocks[j].bevel_m, options.bevel_prior_sigma_m,
+                 fit_bevels && has_bevel[j][side], SizeBevelColumn(j, side));
   }
   auto edge_cost = [&](const RangeCamera& c, const EdgeFeature& e) {
     const Block& b = pallet.front_blocks[e.block];
-    const auto [depth, inset] = EdgeOffsets(b, e.kind);
+    const auto [depth, inset] = EdgeOffsets(e.kind);
     return EdgeCost{CameraConst(c), e.u_px, b.center_y_m, e.side == 0 ? -1.0 : 1.0, depth, inset, inv_edge_of(e)};
   };
   for (const EdgeFeature& e : edges)
     edge_ids.push_back(problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<EdgeCost, 1, 3, 1>(new EdgeCost(edge_cost(camera, e))), &loss, pose,
-        &widths[e.block]));
+        new ceres::AutoDiffCostFunction<EdgeCost, 1, 3, 1, 1>(new EdgeCost(edge_cost(camera, e))), &loss, pose,
+        &widths[e.block], &bevels[e.block][e.side]));
 
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::DENSE_QR;
@@ -220,6 +253,11 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   out.iterations = static_cast<int>(summary.iterations.size());
   out.X_VP = {pose[0], pose[1], WrapAngle(pose[2])};
   out.block_widths_m = widths;
+  out.block_bevels_m = bevels;
+  for (std::size_t k = 0; k < size_params.size(); ++k) {
+    const double r = (*size_params[k] - size_nominal[k]) / size_sigma[k];
+    out.log_size_prior -= 0.5 * r * r;
+  }
   out.cost = summary.final_cost;
   out.samples_used = static_cast<int>(samples.size());
   out.edges_used = static_cast<int>(edges.size());
@@ -230,7 +268,7 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   }
   for (const EdgeFeature& e : edges) {
     const Eigen::Vector2d p =
-        out.X_VP.TransformPoint(EdgePoint_P(pallet.front_blocks[e.block], widths[e.block], e.side, e.kind));
+        out.X_VP.TransformPoint(EdgePoint_P(pallet.front_blocks[e.block], widths[e.block], bevels[e.block][e.side], e.side, e.kind));
     double u_pred = 0.0;
     cam.Project(p.x(), p.y(), &u_pred, static_cast<double*>(nullptr));
     const double r = (e.u_px - u_pred) * inv_edge_of(e);
@@ -267,8 +305,7 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   // by central differences at the solution.
   {
     std::vector<double*> blocks{pose};
-    for (int j = 0; j < n_blocks; ++j)
-      if (has_edge[j] && fit_widths) blocks.push_back(&widths[j]);
+    blocks.insert(blocks.end(), size_params.begin(), size_params.end());
     std::vector<ceres::ResidualBlockId> ids = stripe_ids;
     ids.insert(ids.end(), edge_ids.begin(), edge_ids.end());
     ids.insert(ids.end(), prior_ids.begin(), prior_ids.end());
@@ -283,7 +320,7 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
       Eigen::MatrixXd J = Eigen::MatrixXd::Zero(m, n);
       for (int row = 0; row < m; ++row)
         for (int k = crs.rows[row]; k < crs.rows[row + 1]; ++k) J(row, crs.cols[k]) = crs.values[k];
-      // IRLS weights of the Huber loss (the width priors have none).
+      // IRLS weights of the Huber loss (the size priors have none).
       Eigen::VectorXd w = Eigen::VectorXd::Ones(m);
       const std::size_t robust = stripe_ids.size() + edge_ids.size();
       for (std::size_t i = 0; i < robust; ++i)
@@ -295,8 +332,9 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
         const double p[3] = {pose[0], pose[1], pose[2]};
         for (std::size_t i = 0; i < samples.size(); ++i) stripe_cost(c, i)(p, &r(static_cast<Eigen::Index>(i)));
         for (std::size_t k = 0; k < edges.size(); ++k)
-          edge_cost(c, edges[k])(p, &widths[edges[k].block], &r(static_cast<Eigen::Index>(samples.size() + k)));
-        return r;  // the width priors do not depend on the camera
+          edge_cost(c, edges[k])(p, &widths[edges[k].block], &bevels[edges[k].block][edges[k].side],
+                                 &r(static_cast<Eigen::Index>(samples.size() + k)));
+        return r;  // the size priors do not depend on the camera
       };
       const double eps[4] = {1e-5, 1e-6, 1e-3, 1e-6};
       bool finite = true;
@@ -313,6 +351,22 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
       }
       out.has_calibration_sensitivity = finite;
       if (!finite) out.calibration_sensitivity.setZero();
+      // d(pose)/d(true size): features drawn with a size off nominal by delta are the
+      // fit's residuals moved by -J_s delta on the data rows (the priors stay at
+      // nominal), so d(params)/d(delta) = (J^T W J)^-1 J^T W [J_s; 0].
+      if (!size_params.empty()) {
+        bool size_finite = true;
+        const Eigen::Index data_rows = static_cast<Eigen::Index>(robust);
+        for (std::size_t k = 0; k < size_params.size(); ++k) {
+          Eigen::VectorXd js = J.col(3 + static_cast<Eigen::Index>(k));
+          js.tail(m - data_rows).setZero();
+          const Eigen::VectorXd dp = normal.solve(JtW * js);
+          size_finite = size_finite && dp.allFinite();
+          out.size_sensitivity.col(size_column[k]) = dp.head<3>();
+        }
+        out.has_size_sensitivity = size_finite;
+        if (!size_finite) out.size_sensitivity.setZero();
+      }
     }
   }
   out.status = FrontFitStatus::kOk;

@@ -110,6 +110,10 @@ Perception::Perception(const CameraParams& camera, const PalletDescription& pall
     : camera_(camera), pallet_(pallet), noise_(noise), options_(options) {
   pallet_.Validate();
   noise_.Validate();
+  // A worn pallet's widths and bevels are fitted with its wear as their prior, unless
+  // the options set the fit's priors themselves.
+  if (options_.fit.width_prior_sigma_m == 0.0) options_.fit.width_prior_sigma_m = pallet_.wear_sigma_m;
+  if (options_.fit.bevel_prior_sigma_m == 0.0) options_.fit.bevel_prior_sigma_m = pallet_.wear_sigma_m;
   options_.Validate();
 }
 
@@ -521,12 +525,19 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   if (static_cast<int>(assignments.size()) > options_.max_hypotheses) assignments.resize(options_.max_hypotheses);
 
   // 8. A fit per hypothesis.
-  auto edge_u_pred = [&](const Pose2& X, const EdgeFeature& e, const std::vector<double>& widths, EdgeKind kind) {
+  // An edge's predicted column with a fit's sizes, or the nominal ones (fit null).
+  auto edge_u_pred = [&](const Pose2& X, const EdgeFeature& e, const FrontFitResult* fit, EdgeKind kind) {
     const Block& b = pallet_.front_blocks[e.block];
-    const double w = widths.empty() ? b.width_m : widths[e.block];
-    const auto uv = camera_.Project(X.TransformPoint(EdgePoint_P(b, w, e.side, kind)));
+    const bool sized = fit != nullptr && fit->block_widths_m.size() == static_cast<std::size_t>(n_blocks) &&
+                       fit->block_bevels_m.size() == static_cast<std::size_t>(n_blocks);
+    const double w = sized ? fit->block_widths_m[e.block] : b.width_m;
+    const double bev = sized ? fit->block_bevels_m[e.block][e.side] : b.bevel_m;
+    const auto uv = camera_.Project(X.TransformPoint(EdgePoint_P(b, w, bev, e.side, kind)));
     return uv ? uv->x() : nan;
   };
+  // How far a worn block's flat face end can lie inside its nominal one: 2.5 stds of
+  // half the width's and the bevel's deviations.
+  const double wear_trim_m = 2.5 * pallet_.wear_sigma_m * std::sqrt(1.25);
   auto flat_samples = [&](const std::vector<int>& seg_of_block, const Pose2* X) {
     std::vector<StripeSample> out;
     for (int j = 0; j < n_blocks; ++j) {
@@ -536,12 +547,13 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       const Block& b = pallet_.front_blocks[j];
       double u_min = -1e9, u_max = 1e9;
       if (X) {  // the flat face's columns under the pose, less a pixel at each end
-        const auto ur = camera_.Project(X->TransformPoint({0.0, b.center_y_m - b.FlatHalfWidth()}));
-        const auto ul = camera_.Project(X->TransformPoint({0.0, b.center_y_m + b.FlatHalfWidth()}));
+        const double half = b.FlatHalfWidth() - wear_trim_m;
+        const auto ur = camera_.Project(X->TransformPoint({0.0, b.center_y_m - half}));
+        const auto ul = camera_.Project(X->TransformPoint({0.0, b.center_y_m + half}));
         if (ur && ul) u_min = std::min(ur->x(), ul->x()) + 1.0, u_max = std::max(ur->x(), ul->x()) - 1.0;
       } else {  // trim the bevels and a pixel from the segment's ends
         const double xc = camera_.OpticalDepth(midpoint(s));
-        const double trim = (b.bevel_m + 0.002) * cp.focal_px / xc + 1.0;
+        const double trim = (b.bevel_m + wear_trim_m + 0.002) * cp.focal_px / xc + 1.0;
         u_min = s.u_left_px + trim;
         u_max = s.u_right_px - trim;
       }
@@ -561,9 +573,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     // anywhere in its gate. The residual's std here adds a systematic part to the edge
     // noise: edges of blocks far apart disagree with one rigid pose by a few tenths of a
     // pixel, which would otherwise count against every block a hypothesis adds.
-    double ll = c.geometry;
+    double ll = c.geometry + c.fit.log_size_prior;
     for (const EdgeFeature& e : c.edges) {
-      const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, c.fit.block_widths_m, e.kind);
+      const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, &c.fit, e.kind);
       ll += std::isfinite(r) ? log_normal(r, edge_assoc_sigma) + std::log(2.0 * edge_gate) : 0.0;
     }
     // An assigned block's side without any image edge where the hypothesis puts one.
@@ -632,12 +644,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   // Each assigned block side: the detected edge nearest to the predicted column of its
   // bevel's outer end, and the one nearest to the flat face's end, within `gate` px (an
   // image edge serves one of them, the nearer).
-  auto associate_edges = [&](const std::vector<int>& seg_of_block, const Pose2& X, std::vector<double> widths,
+  auto associate_edges = [&](const std::vector<int>& seg_of_block, const Pose2& X, const FrontFitResult* sizes,
                              double gate) {
-    if (widths.size() != static_cast<std::size_t>(n_blocks)) {
-      widths.resize(n_blocks);
-      for (int j = 0; j < n_blocks; ++j) widths[j] = pallet_.front_blocks[j].width_m;
-    }
     std::vector<EdgeFeature> out;
     for (int j = 0; j < n_blocks; ++j) {
       if (seg_of_block[j] < 0) continue;
@@ -649,7 +657,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       for (int side = 0; side < 2; ++side) {
         const EdgeKind kinds[2] = {EdgeKind::kBevelOuter, EdgeKind::kFlatEnd};
         double pred[2];
-        for (int k = 0; k < 2; ++k) pred[k] = edge_u_pred(X, {0.0, j, side, kinds[k]}, widths, kinds[k]);
+        for (int k = 0; k < 2; ++k) pred[k] = edge_u_pred(X, {0.0, j, side, kinds[k]}, sizes, kinds[k]);
         if (!std::isfinite(pred[0]) || !std::isfinite(pred[1])) continue;
         const int u_lo = static_cast<int>(std::floor(std::min(pred[0], pred[1]) - gate)) - 1;
         const int u_hi = static_cast<int>(std::ceil(std::max(pred[0], pred[1]) + gate)) + 1;
@@ -724,7 +732,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const auto uv_c = camera_.Project(centre);
         if (!uv_c) continue;
         for (int side = 0; side < 2; ++side) {
-          const double p0 = edge_u_pred(start, {0.0, j, side, EdgeKind::kBevelOuter}, {}, EdgeKind::kBevelOuter);
+          const double p0 = edge_u_pred(start, {0.0, j, side, EdgeKind::kBevelOuter}, nullptr, EdgeKind::kBevelOuter);
           if (!std::isfinite(p0)) continue;
           found.push_back(FindEdges(bgr, static_cast<int>(std::floor(p0 - reach)),
                                     static_cast<int>(std::ceil(p0 + reach)), uv_c->y(), camera_.OpticalDepth(centre),
@@ -742,7 +750,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         for (std::size_t q = 0; q < sides.size(); ++q) {
           const auto [j, side] = sides[q];
           for (EdgeKind kind : {EdgeKind::kBevelOuter, EdgeKind::kFlatEnd}) {
-            const double pu = edge_u_pred(X, {0.0, j, side, kind}, {}, kind);
+            const double pu = edge_u_pred(X, {0.0, j, side, kind}, nullptr, kind);
             double best = gate2;
             for (const ImageEdge& e : found[q]) best = std::min(best, (e.u_px - pu) * (e.u_px - pu));
             score += best;
@@ -754,11 +762,11 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         }
       }
     }
-    c.edges = associate_edges(a.segment_of_block, start_shifted, c.fit.block_widths_m, 2.0 * edge_gate);
+    c.edges = associate_edges(a.segment_of_block, start_shifted, nullptr, 2.0 * edge_gate);
     run_fit(c, start_shifted);
     if (c.fit.status == FrontFitStatus::kOk) {
       std::vector<EdgeFeature> again =
-          associate_edges(a.segment_of_block, c.fit.X_VP, c.fit.block_widths_m, edge_gate);
+          associate_edges(a.segment_of_block, c.fit.X_VP, &c.fit, edge_gate);
       if (again.size() >= 2) {
         c.edges = std::move(again);
         run_fit(c, c.fit.X_VP);
@@ -795,9 +803,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         if (tried[k] || side_edges(base.edges, e.block, e.side) != 1) continue;
         const EdgeKind other = e.kind == EdgeKind::kFlatEnd ? EdgeKind::kBevelOuter : EdgeKind::kFlatEnd;
         const double r =
-            (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, e.kind)) / frame_edge_sigma;
+            (e.u_px - edge_u_pred(base.fit.X_VP, e, &base.fit, e.kind)) / frame_edge_sigma;
         const double ra =
-            (e.u_px - edge_u_pred(base.fit.X_VP, e, base.fit.block_widths_m, other)) / frame_edge_sigma;
+            (e.u_px - edge_u_pred(base.fit.X_VP, e, &base.fit, other)) / frame_edge_sigma;
         const double approx = base.hypothesis.log_likelihood - 0.5 * (ra * ra - r * r) + options_.log_missed_bevel;
         if (!(approx > fitted.front().hypothesis.log_likelihood - options_.plausible_nats)) continue;
         tried[k] = true;
@@ -832,6 +840,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     c.hypothesis.X_VP = c.fit.X_VP;
     c.hypothesis.covariance = c.fit.covariance;
     if (c.fit.has_calibration_sensitivity) c.hypothesis.calibration_sensitivity = c.fit.calibration_sensitivity;
+    if (c.fit.has_size_sensitivity) c.hypothesis.size_sensitivity = c.fit.size_sensitivity;
     obs.hypotheses.push_back(c.hypothesis);
     det.fits.push_back(c.fit);
     det.edges.push_back(c.edges);

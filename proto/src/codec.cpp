@@ -160,6 +160,11 @@ void ValidateObservation(const v1::Observation& m, const ValidationContext& c, c
                             "has " + std::to_string(h.calibration_sensitivity_size()) + " values; expected 12 or none");
     for (int j = 0; j < h.calibration_sensitivity_size(); ++j)
       CheckFinite(h.calibration_sensitivity(j), Idx(hf + ".calibration_sensitivity", j));
+    if (h.size_sensitivity_size() != 0 && h.size_sensitivity_size() != 3 * kSizeParameters)
+      throw ValidationError(hf + ".size_sensitivity",
+                            "has " + std::to_string(h.size_sensitivity_size()) + " values; expected 27 or none");
+    for (int j = 0; j < h.size_sensitivity_size(); ++j)
+      CheckFinite(h.size_sensitivity(j), Idx(hf + ".size_sensitivity", j));
   }
   CheckTime(m.time_s(), c, f + ".time_s");
   CheckNonNegative(m.processing_time_s(), f + ".processing_time_s");
@@ -397,6 +402,9 @@ v1::Observation ToProto(const Observation& o) {
     if (h.calibration_sensitivity)
       for (int r = 0; r < 3; ++r)
         for (int k = 0; k < 4; ++k) mh->add_calibration_sensitivity((*h.calibration_sensitivity)(r, k));
+    if (h.size_sensitivity)
+      for (int r = 0; r < 3; ++r)
+        for (int k = 0; k < kSizeParameters; ++k) mh->add_size_sensitivity((*h.size_sensitivity)(r, k));
   }
   m.set_sequence(o.sequence);
   m.set_time_s(o.time_s);
@@ -420,6 +428,12 @@ Observation FromProto(const v1::Observation& m) {
       for (int r = 0; r < 3; ++r)
         for (int k = 0; k < 4; ++k) sens(r, k) = mh.calibration_sensitivity(4 * r + k);
       h.calibration_sensitivity = sens;
+    }
+    if (mh.size_sensitivity_size() == 3 * kSizeParameters) {
+      Eigen::Matrix<double, 3, kSizeParameters> sens;
+      for (int r = 0; r < 3; ++r)
+        for (int k = 0; k < kSizeParameters; ++k) sens(r, k) = mh.size_sensitivity(kSizeParameters * r + k);
+      h.size_sensitivity = sens;
     }
     o.hypotheses.push_back(std::move(h));
   }

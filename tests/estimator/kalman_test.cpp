@@ -293,6 +293,54 @@ TEST(Estimator, UsesTheHypothesisOwnCalibrationSensitivity) {
 }
 
 
+// A worn pallet's block sizes are the same for every frame: k frames at k postures,
+// each reporting R = R_own + S Sigma_s S^T with the same size sensitivity S, carry the
+// batch posterior of z_i = x + S s + v_i with s ~ N(0, Sigma_s) shared, v_i ~ N(0, R_own)
+// independent: R_own / k + S Sigma_s S^T (the first frame initialises, as a flat prior
+// would). Fusing R whole as independent, as without the sensitivity, would give R / k.
+// Both are linear-Gaussian, so 1e-9 relative is round-off's margin.
+TEST(Estimator, ConsidersTheBlockSizesAcrossFramesOfOnePallet) {
+  PalletDescription worn;
+  worn.wear_sigma_m = 0.004;
+  SensorNoise noise;
+  noise.calibration_error = false;  // the sizes alone
+  const MeasurementModel model(CameraParams{}, worn, noise);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> n01;
+  Eigen::Matrix<double, 3, 9> S;
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 9; ++k) S(r, k) = 0.3 * n01(rng) / (r == 2 ? 0.35 : 1.0);
+  const Eigen::Matrix3d R_own = Eigen::Vector3d(1e-6, 4e-7, 1e-5).asDiagonal();
+  const Eigen::Matrix3d shared = worn.wear_sigma_m * worn.wear_sigma_m * S * S.transpose();
+  EstimatorOptions o;
+  o.gate_probability = 1.0 - 1e-12;
+  Estimator est(o, std::nullopt, &model);
+  Estimator white(o, std::nullopt, &model);  // the same frames without their sensitivity
+  const int k = 4;
+  for (int i = 0; i < k; ++i) {
+    if (i > 0) {  // a nanometre's move without motion noise: a new posture (F = I)
+      est.Predict(Control{1e-9, 0.0, 0.0}, Eigen::Matrix3d::Zero(), 0.0);
+      white.Predict(Control{1e-9, 0.0, 0.0}, Eigen::Matrix3d::Zero(), 0.0);
+    }
+    Observation obs;
+    obs.time_s = 1.0 + i;
+    obs.sequence = static_cast<std::uint64_t>(i + 1);
+    obs.status = ObservationStatus::kOk;
+    obs.hypotheses = {{{2.0, 0.0, 0.0}, R_own + shared, 0.0, "R-M-L", {0, 1, 2}}};
+    white.Update(obs);
+    obs.hypotheses[0].size_sensitivity = S;
+    est.Update(obs);
+  }
+  const Eigen::Matrix3d expected = R_own / k + shared;
+  const Eigen::Matrix3d P = est.belief().mixture.components.front().gaussian.covariance;
+  EXPECT_LT((P - expected).norm(), 1e-9 * expected.norm()) << P << "\n\n" << expected;
+  const Eigen::Matrix3d P_white = white.belief().mixture.components.front().gaussian.covariance;
+  EXPECT_LT((P_white - (R_own + shared) / k).norm(), 1e-9 * expected.norm());
+  // The cross-covariance with the sizes: -S Sigma_s, which no frame changes.
+  EXPECT_LT((est.consider_cross()[0].middleCols<9>(4) + worn.wear_sigma_m * worn.wear_sigma_m * S).norm(),
+            1e-9 * S.norm() * worn.wear_sigma_m * worn.wear_sigma_m);
+}
+
 // Frames at one posture share the part of their error that the pixel grid fixes
 // (MeasurementPrediction::per_posture, B): k of them, each with covariance R, carry the
 // information of one measurement with (R - B) / k + B, not R / k. After a move the next

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <random>
 
@@ -171,6 +172,70 @@ TEST_P(FrontFitCalibration, SensitivityPredictsThePoseChangeACalibrationErrorCau
 }
 
 INSTANTIATE_TEST_SUITE_P(WorkingRange, FrontFitCalibration,
+                         ::testing::Values(Pose2{1.2, 0.0, 0.0}, Pose2{2.5, 0.05, 0.15}, Pose2{3.8, -0.1, -0.2}));
+
+// The fit's size sensitivity predicts what a worn pallet does to it: noise-free
+// features of a pallet whose widths and bevels are off nominal by delta (about one
+// wear sigma each), fitted with the nominal sizes and their wear priors, move the pose
+// by S_size delta. Each block shows its left bevel's two edges and its right flat
+// face's end: the edges alone cannot tell the sizes from the lateral position, so the
+// priors share in the answer and the pose moves by millimetres. The response is linear in delta up to the geometry's second
+// order, about delta / (the depth, 1-4 m) times the first: 1 % of it plus the solver's
+// tolerance covers it. For a linear fit the MAP estimate's error is its
+// noise part plus its prior part, so the reported covariance minus S Sigma S^T must
+// stay positive semi-definite.
+class FrontFitSizes : public ::testing::TestWithParam<Pose2> {};
+
+TEST_P(FrontFitSizes, SensitivityPredictsThePoseChangeWornBlocksCause) {
+  const MeasurementModel m = Model();
+  const Pose2 truth = GetParam();
+  const double wear = 0.004;
+  const double delta[9] = {-0.005, 0.003, 0.004, 0.003, -0.004, -0.002, 0.005, 0.004, -0.003};
+  std::vector<StripeSample> s;
+  std::vector<EdgeFeature> e;
+  const FrameView view = m.View(truth);
+  ASSERT_TRUE(view.all_blocks_visible) << view.reason;
+  for (const BlockView& bv : view.blocks)  // the faces do not depend on the sizes
+    for (std::size_t j = 0; j < bv.columns.size(); ++j)
+      if (std::abs(bv.points_V[j].y() - truth.TransformPoint({0.0, m.pallet().front_blocks[bv.block].center_y_m}).y()) <
+          0.02)
+        s.push_back({bv.columns[j], bv.rows[j], bv.block});
+  for (int j = 0; j < 3; ++j) {
+    const Block& b = m.pallet().front_blocks[j];
+    const double w = b.width_m + delta[SizeWidthColumn(j)];
+    auto edge = [&](int side, EdgeKind kind) {
+      const double bevel = b.bevel_m + delta[SizeBevelColumn(j, side)];
+      const auto uv = m.camera().Project(truth.TransformPoint(EdgePoint_P(b, w, bevel, side, kind)));
+      ASSERT_TRUE(uv.has_value());
+      e.push_back({uv->x(), j, side, kind});
+    };
+    edge(0, EdgeKind::kFlatEnd);
+    edge(1, EdgeKind::kBevelOuter);
+    edge(1, EdgeKind::kFlatEnd);
+  }
+  FrontFitOptions o;
+  o.width_prior_sigma_m = wear;
+  o.bevel_prior_sigma_m = wear;
+  const FrontFitResult r = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, truth, o);
+  ASSERT_EQ(r.status, FrontFitStatus::kOk) << r.message;
+  ASSERT_TRUE(r.has_size_sensitivity);
+  Eigen::Matrix<double, 9, 1> d;
+  for (int k = 0; k < 9; ++k) d(k) = delta[k];
+  const Eigen::Vector3d predicted = r.size_sensitivity * d;
+  const Eigen::Vector3d actual = r.X_VP.Vector() - truth.Vector();
+  EXPECT_GT(predicted.head<2>().norm(), 1e-4) << "the worn sizes should move the pose";
+  // x and y: 1 % of the predicted displacement's length (x is its small part when the
+  // pallet faces the camera); theta: 1 % of its own.
+  const double shift = predicted.head<2>().norm();
+  for (int a = 0; a < 2; ++a) EXPECT_NEAR(actual(a), predicted(a), 0.01 * shift + 2e-7) << "axis " << a << " at " << truth.x;
+  EXPECT_NEAR(actual(2), predicted(2), 0.01 * std::abs(predicted(2)) + 1e-7) << "theta at " << truth.x;
+  const Eigen::Matrix3d rest = r.covariance - wear * wear * r.size_sensitivity * r.size_sensitivity.transpose();
+  EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(rest).eigenvalues().minCoeff(),
+            -1e-9 * r.covariance.norm());
+  EXPECT_LT(r.log_size_prior, 0.0);
+}
+
+INSTANTIATE_TEST_SUITE_P(WorkingRange, FrontFitSizes,
                          ::testing::Values(Pose2{1.2, 0.0, 0.0}, Pose2{2.5, 0.05, 0.15}, Pose2{3.8, -0.1, -0.2}));
 
 TEST(FrontFit, ReportsUnobservableWhenOneBlockFaceHasNoEdges) {

@@ -40,6 +40,9 @@ Observation AnObservation() {
   Eigen::Matrix<double, 3, 4> sens;
   sens << 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.5;
   o.hypotheses[0].calibration_sensitivity = sens;  // the second hypothesis has none
+  Eigen::Matrix<double, 3, 9> sizes;
+  for (int k = 0; k < 27; ++k) sizes(k / 9, k % 9) = 0.25 * k - 3.0;
+  o.hypotheses[1].size_sensitivity = sizes;  // and only the second one has these
   o.hypotheses[1].label = "M-L";
   o.processing_time_s = 0.012;
   return o;
@@ -110,6 +113,9 @@ TEST(Codec, ObservationRoundTripsExactly) {
   ASSERT_TRUE(r.hypotheses[0].calibration_sensitivity.has_value());
   EXPECT_EQ(*r.hypotheses[0].calibration_sensitivity, *o.hypotheses[0].calibration_sensitivity);
   EXPECT_FALSE(r.hypotheses[1].calibration_sensitivity.has_value());
+  EXPECT_FALSE(r.hypotheses[0].size_sensitivity.has_value());
+  ASSERT_TRUE(r.hypotheses[1].size_sensitivity.has_value());
+  EXPECT_EQ(*r.hypotheses[1].size_sensitivity, *o.hypotheses[1].size_sensitivity);
 }
 
 TEST(Codec, CalibrationSensitivityOfWrongSizeOrNotFiniteIsNamed) {
@@ -119,6 +125,15 @@ TEST(Codec, CalibrationSensitivityOfWrongSizeOrNotFiniteIsNamed) {
   v1::Envelope n = Wrap("t", AnObservation());
   n.mutable_observation()->mutable_hypotheses(0)->set_calibration_sensitivity(5, std::nan(""));
   ExpectRejected(n, "observation.hypotheses[0].calibration_sensitivity[5]", "nan");
+}
+
+TEST(Codec, SizeSensitivityOfWrongSizeOrNotFiniteIsNamed) {
+  v1::Envelope e = Wrap("t", AnObservation());
+  e.mutable_observation()->mutable_hypotheses(1)->mutable_size_sensitivity()->RemoveLast();
+  ExpectRejected(e, "observation.hypotheses[1].size_sensitivity", "has 26 values; expected 27 or none");
+  v1::Envelope n = Wrap("t", AnObservation());
+  n.mutable_observation()->mutable_hypotheses(1)->set_size_sensitivity(20, std::numeric_limits<double>::infinity());
+  ExpectRejected(n, "observation.hypotheses[1].size_sensitivity[20]", "inf");
 }
 
 TEST(Codec, EveryObservationStatusMapsToItself) {

@@ -25,6 +25,13 @@
 /// kWhite and kConsider need the measurement model. S is the hypothesis's own
 /// calibration_sensitivity when perception reports it (the sensitivity of the fit that
 /// produced the pose), otherwise the model's CalibrationSensitivity at the pose.
+///
+/// A worn pallet's block sizes (PalletDescription::wear_sigma_m > 0) are consider
+/// parameters the same way under kConsider: they are the same for every frame of the
+/// pallet, and a hypothesis's size_sensitivity S_s says how they move its pose. Its
+/// covariance R already holds their part S_s Sigma_s S_s^T (perception fits the sizes
+/// with their priors), so the frame's own noise is R minus that part, and the filter
+/// adds the sizes back as consider parameters. kIgnore and kWhite fuse R whole.
 #pragma once
 
 #include <Eigen/Core>
@@ -133,9 +140,10 @@ class Estimator {
   bool initialised() const { return !state_.belief.mixture.components.empty(); }
   int consecutive_misses() const { return state_.misses; }
   /// Per component (same order as belief().mixture), the cross-covariance of the pose
-  /// with the consider parameters: calibration (columns 0-3, zero unless
-  /// SystematicNoise::kConsider) and the current posture's common measurement error
-  /// (columns 4-6, MeasurementPrediction::per_posture; zero after a move).
+  /// with the consider parameters: calibration (columns 0-3) and block sizes (4-12),
+  /// zero unless SystematicNoise::kConsider, and the current posture's common
+  /// measurement error (columns 13-15, MeasurementPrediction::per_posture; zero after a
+  /// move).
   const std::vector<ConsiderCross>& consider_cross() const { return state_.cross; }
   const EstimatorOptions& options() const { return options_; }
 
@@ -153,7 +161,12 @@ class Estimator {
   // Components from an observation's hypotheses alone.
   void Initialise(const Observation& observation, const std::vector<double>& log_p, State* s) const;
   void Miss(const std::string& why, State* s) const;
-  Eigen::Matrix<double, 3, 4> Sensitivity(const PoseHypothesis& h) const;
+  using Sensitivities = Eigen::Matrix<double, 3, kConsiderParameters>;
+  // d(pose)/d(consider parameters) of a hypothesis: calibration, then block sizes.
+  Sensitivities Sensitivity(const PoseHypothesis& h) const;
+  // The hypothesis's covariance less what the consider parameters it reports already
+  // put into it (its block sizes' part, under kConsider).
+  Eigen::Matrix3d OwnCovariance(const PoseHypothesis& h, const Sensitivities& S) const;
   // The covariance of the error common to the frames at one posture: the model's
   // per-posture part (MeasurementPrediction::per_posture) at the posture's first frame's
   // best hypothesis, kept in `s` until the next move.
@@ -163,7 +176,8 @@ class Estimator {
 
   EstimatorOptions options_;
   const MeasurementModel* model_{nullptr};
-  Eigen::Vector4d calibration_variance_{Eigen::Vector4d::Zero()};
+  // Variances of the consider parameters: calibration, then block sizes.
+  Eigen::Matrix<double, kConsiderParameters, 1> consider_variance_{Eigen::Matrix<double, kConsiderParameters, 1>::Zero()};
   double gate_d2_{0.0};
   State state_{};
 };

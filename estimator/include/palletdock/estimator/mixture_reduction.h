@@ -15,9 +15,12 @@ namespace palletdock::estimator {
 
 /// Cross-covariance of a component's pose with the estimator's consider parameters (see
 /// estimator.h): columns 0-3 the four calibration parameters (baseline, tilt, focal
-/// length, mounting yaw), zero when they are not carried; columns 4-6 the measurement
-/// error common to the frames at the current posture (x, y, theta), zero after a move.
-using ConsiderCross = Eigen::Matrix<double, 3, 7>;
+/// length, mounting yaw), zero when they are not carried; columns 4-12 the pallet's
+/// block sizes off nominal (PoseHypothesis::size_sensitivity's, zero for a pallet
+/// without wear); columns 13-15 the measurement error common to the frames at the
+/// current posture (x, y, theta), zero after a move.
+inline constexpr int kConsiderParameters = 13;  ///< calibration and block sizes, fixed for a run
+using ConsiderCross = Eigen::Matrix<double, 3, kConsiderParameters + 3>;
 
 struct ReductionOptions {
   double prune_weight{1e-4};  ///< drop components whose normalised weight is below this

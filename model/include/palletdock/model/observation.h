@@ -40,7 +40,19 @@ struct PoseHypothesis {
   /// m, tilt rad, focal px, mount yaw rad) as MeasurementModel::CalibrationSensitivity;
   /// absent when the producer did not compute it (the estimator then uses the model's).
   std::optional<Eigen::Matrix<double, 3, 4>> calibration_sensitivity{};
+  /// d(pose)/d(true block size - nominal) of that fit, for a worn pallet
+  /// (PalletDescription::wear_sigma_m): columns kSizeParameters, the widths of the right,
+  /// middle and left blocks, then each block's right and left bevel in that order. The
+  /// part S Sigma S^T of `covariance` that every frame of this pallet shares (the
+  /// estimator considers it). Absent when the producer did not compute it.
+  std::optional<Eigen::Matrix<double, 3, 9>> size_sensitivity{};
 };
+
+/// The block sizes of PoseHypothesis::size_sensitivity: 3 widths, then 6 bevels.
+inline constexpr int kSizeParameters = 9;
+/// The column of block `block`'s width, and of its bevel on `side` (0 right, 1 left).
+inline constexpr int SizeWidthColumn(int block) { return block; }
+inline constexpr int SizeBevelColumn(int block, int side) { return 3 + 2 * block + side; }
 
 /// A laser sample used by perception: image position and the triangulated point.
 struct LaserPoint {

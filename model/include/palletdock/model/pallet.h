@@ -30,6 +30,11 @@ struct PalletDescription {
   double deck_thickness_m{0.022};
   double length_m{1.2};  ///< along x
   double width_m{0.8};   ///< along y
+  /// The std of a front block's width and of each of its bevels about nominal, in the
+  /// pallets the system meets (worn or repaired wood). Perception fits the widths and
+  /// bevels it sees with this prior; 0 takes the nominal sizes as exact. The simulator's
+  /// scene.wear_sigma_m is what it renders, kept apart so that a study can mismatch them.
+  double wear_sigma_m{0.0};
 
   /// @throws ValidationError naming the field if a size is not positive, blocks overlap
   /// or a bevel is not smaller than half a block.

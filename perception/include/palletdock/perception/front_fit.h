@@ -14,11 +14,13 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <string>
 #include <vector>
 
 #include "palletdock/model/camera.h"
 #include "palletdock/model/measurement_model.h"
+#include "palletdock/model/observation.h"
 #include "palletdock/model/pallet.h"
 #include "palletdock/model/se2.h"
 
@@ -46,12 +48,16 @@ struct EdgeFeature {
   EdgeKind kind{EdgeKind::kOuterCorner};
 };
 
-/// The laser-plane point (pallet frame) of an edge of `block` with width `width_m`.
-Eigen::Vector2d EdgePoint_P(const Block& block, double width_m, int side, EdgeKind kind);
+/// The laser-plane point (pallet frame) of an edge of `block` with width `width_m` and,
+/// on that side, bevel `bevel_m`.
+Eigen::Vector2d EdgePoint_P(const Block& block, double width_m, double bevel_m, int side, EdgeKind kind);
 
 struct FrontFitOptions {
   double huber_scale{3.0};          ///< robust loss threshold, in whitened units (sigmas)
   double width_prior_sigma_m{0.0};  ///< > 0: fit each observed block's width with this prior std
+  /// > 0: fit each bevel an edge is read on (kBevelOuter, kFlatEnd) with this prior std
+  /// about the block's nominal bevel; 0 holds the bevels at nominal.
+  double bevel_prior_sigma_m{0.0};
   int max_iterations{50};
 
   /// @throws ValidationError naming the field.
@@ -70,7 +76,18 @@ struct FrontFitResult {
   /// the camera's calibration causes in the pose this fit reports.
   Eigen::Matrix<double, 3, 4> calibration_sensitivity{Eigen::Matrix<double, 3, 4>::Zero()};
   bool has_calibration_sensitivity{false};
+  /// d(pose estimate)/d(true size - nominal), columns as PoseHypothesis::size_sensitivity
+  /// (kSizeParameters): the bias a block's actual width or bevel causes in the pose, the
+  /// fit's priors included. Zero columns for sizes the fit does not estimate (without a
+  /// prior, or no edge read on them). Computed when a size prior is set.
+  Eigen::Matrix<double, 3, 9> size_sensitivity{Eigen::Matrix<double, 3, 9>::Zero()};
+  bool has_size_sensitivity{false};
   std::vector<double> block_widths_m{};                 ///< fitted (or given) widths
+  /// Fitted (or nominal) bevels, [block][side], side 0 right, 1 left.
+  std::vector<std::array<double, 2>> block_bevels_m{};
+  /// sum of -0.5 ((fitted - nominal) / prior std)^2 over the fitted widths and bevels:
+  /// what the sizes the features asked for cost under their priors.
+  double log_size_prior{0.0};
   double cost{0.0};                                     ///< 0.5 sum rho(r^2), whitened, at the solution
   double chi2_samples{0.0};                             ///< sum of squared whitened stripe residuals (unrobustified)
   double chi2_edges{0.0};
