@@ -113,6 +113,8 @@ std::pair<double, double> EdgeOffsets(EdgeKind kind) {
       return {1.0, 0.0};
     case EdgeKind::kFlatEnd:
       return {0.0, 1.0};
+    case EdgeKind::kEitherEnd:
+      return {0.5, 0.5};
   }
   return {0.0, 0.0};
 }
@@ -174,8 +176,15 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   ceres::HuberLoss loss(options.huber_scale);
   problem.AddParameterBlock(pose, 3);
   // Each edge whitened by the edge std at its block's optical depth (SensorNoise::EdgeSigmaPx).
+  // kEitherEnd adds half the columns between the bevel's two ends at the initial pose.
   auto inv_edge_of = [&](const EdgeFeature& e) {
-    return 1.0 / noise.EdgeSigmaPx(camera.OpticalDepth(initial.TransformPoint({0.0, pallet.front_blocks[e.block].center_y_m})));
+    const Block& b = pallet.front_blocks[e.block];
+    const double sigma = noise.EdgeSigmaPx(camera.OpticalDepth(initial.TransformPoint({0.0, b.center_y_m})));
+    if (e.kind != EdgeKind::kEitherEnd) return 1.0 / sigma;
+    const auto u_out = camera.Project(initial.TransformPoint(EdgePoint_P(b, b.width_m, b.bevel_m, e.side, EdgeKind::kBevelOuter)));
+    const auto u_flat = camera.Project(initial.TransformPoint(EdgePoint_P(b, b.width_m, b.bevel_m, e.side, EdgeKind::kFlatEnd)));
+    const double half = u_out && u_flat ? 0.5 * std::abs(u_out->x() - u_flat->x()) : 0.0;
+    return 1.0 / std::hypot(sigma, half);
   };
   // Each sample whitened by the row std at its own optical depth (SensorNoise::RowSigmaPx).
   std::vector<double> inv_row(samples.size());

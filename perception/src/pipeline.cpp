@@ -576,7 +576,11 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     double ll = c.geometry + c.fit.log_size_prior;
     for (const EdgeFeature& e : c.edges) {
       const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, &c.fit, e.kind);
-      ll += std::isfinite(r) ? log_normal(r, edge_assoc_sigma) + std::log(2.0 * edge_gate) : 0.0;
+      double sigma = edge_assoc_sigma;
+      if (e.kind == EdgeKind::kEitherEnd)  // plus half the bevel's two ends' distance
+        sigma = std::hypot(sigma, 0.5 * std::abs(edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kBevelOuter) -
+                                                 edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kFlatEnd)));
+      ll += std::isfinite(r) && std::isfinite(sigma) ? log_normal(r, sigma) + std::log(2.0 * edge_gate) : 0.0;
     }
     // An assigned block's side without any image edge where the hypothesis puts one.
     for (int j = 0; j < n_blocks; ++j)
@@ -673,8 +677,11 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
           const double dk = k == 0 ? d0 : d1;
           if (dk < dist[k]) dist[k] = dk, pick[k] = e;
         }
+        const bool single = (pick[0] >= 0) != (pick[1] >= 0);
         for (int k = 0; k < 2; ++k)
-          if (pick[k] >= 0) out.push_back({found[pick[k]].u_px, j, side, kinds[k]});
+          if (pick[k] >= 0)
+            out.push_back({found[pick[k]].u_px, j, side,
+                           single && options_.either_end_for_single_edges ? EdgeKind::kEitherEnd : kinds[k]});
       }
     }
     return out;
@@ -800,7 +807,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       std::size_t best_k = 0;
       for (std::size_t k = 0; k < base.edges.size(); ++k) {
         const EdgeFeature& e = base.edges[k];
-        if (tried[k] || side_edges(base.edges, e.block, e.side) != 1) continue;
+        if (tried[k] || side_edges(base.edges, e.block, e.side) != 1 || e.kind == EdgeKind::kEitherEnd) continue;
         const EdgeKind other = e.kind == EdgeKind::kFlatEnd ? EdgeKind::kBevelOuter : EdgeKind::kFlatEnd;
         const double r =
             (e.u_px - edge_u_pred(base.fit.X_VP, e, &base.fit, e.kind)) / frame_edge_sigma;

@@ -38,6 +38,10 @@ enum class EdgeKind {
   kOuterCorner,  ///< (0, c -+ w/2): face plane meets side plane (MeasurementModel's feature)
   kBevelOuter,   ///< (bevel, c -+ w/2): the chamfer meets the side face
   kFlatEnd,      ///< (0, c -+ (w/2 - bevel)): the flat face ends (a missed bevel)
+  /// A side's only edge, either of the two above: the chamfer's midpoint
+  /// (bevel/2, c -+ (w/2 - bevel/2)), with half the two ends' distance in the image
+  /// added to its std (a point at one of two places half that far either side).
+  kEitherEnd,
 };
 
 /// One block edge seen in the intensity image.

@@ -111,6 +111,9 @@ struct PerceptionOptions {
   double log_hidden{-4.6};        ///< log P(a block in view is not seen, nothing in front of it)
   double log_occluded{-0.5};      ///< log P(a block in view is not seen behind a nearer surface)
   double log_missed_bevel{-0.7};  ///< log P(a bevel's outer edge is not found) (a dark bevel often is not)
+  /// A block side with one image edge: fit it as either end of the bevel
+  /// (EdgeKind::kEitherEnd) instead of choosing one reading per hypothesis.
+  bool either_end_for_single_edges{true};
   double log_missing_edge{-2.0};  ///< log P(no image edge at an assigned block's side)
   double edge_gate_px{1.5};       ///< an image edge is associated within this of its prediction
   /// Added in quadrature to the edge noise when an edge's residual scores its hypothesis.
