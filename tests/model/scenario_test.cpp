@@ -64,6 +64,21 @@ TEST(Scenario, OutOfRangeValueNamesTheField) {
             "s.json: pallet.blocks: need exactly 3 front blocks, got 1");
 }
 
+TEST(Scenario, ShippedWornPalletModelsTheWearItRenders) {
+  const Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/worn.json");
+  EXPECT_DOUBLE_EQ(s.scene.wear_sigma_m, 0.004);
+  EXPECT_DOUBLE_EQ(s.pallet.wear_sigma_m, s.scene.wear_sigma_m);
+  // otherwise the default scenario
+  const Scenario d = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/default.json");
+  EXPECT_EQ(s.scene.load_boxes, d.scene.load_boxes);
+  EXPECT_DOUBLE_EQ(s.scene.load_overhang_max_m, d.scene.load_overhang_max_m);
+  const Scenario c = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
+  EXPECT_DOUBLE_EQ(c.pallet.wear_sigma_m, c.scene.wear_sigma_m);
+  EXPECT_DOUBLE_EQ(ParseScenario("{}", "inline").pallet.wear_sigma_m, 0.0);
+  EXPECT_EQ(ErrorOf(R"({"pallet": {"wear_sigma_m": -0.001}})"),
+            "s.json: pallet.wear_sigma_m: must be in [0, 0.02) (-0.001000)");
+}
+
 TEST(Scenario, BadJsonAndMissingFileAreReported) {
   EXPECT_NE(ErrorOf("{ not json").find("s.json: (json): not valid JSON"), std::string::npos);
   try {
