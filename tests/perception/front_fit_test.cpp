@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <cmath>
 #include <random>
@@ -237,6 +238,58 @@ TEST_P(FrontFitSizes, SensitivityPredictsThePoseChangeWornBlocksCause) {
 
 INSTANTIATE_TEST_SUITE_P(WorkingRange, FrontFitSizes,
                          ::testing::Values(Pose2{1.2, 0.0, 0.0}, Pose2{2.5, 0.05, 0.15}, Pose2{3.8, -0.1, -0.2}));
+
+// A side's only edge is at one end of its bevel or the other; read as either end
+// (kEitherEnd: the chamfer's midpoint, half the ends' distance added to its std) the
+// fit's covariance covers it. Each block shows both ends of its right bevel and one end
+// of its left, drawn 50/50, with pixel noise; for a linear fit whose weights match the
+// errors' second moments E[e^T P^-1 e] = 3, and the mean of n = 400 draws has std
+// sqrt(6 / n) = 0.12 (chi-square, 3 dof), so 4 stds: 0.5. Read as the bevel's outer end
+// always, the same frames give a NEES far above that (7.3).
+TEST(FrontFit, EitherEndEdgesKeepTheFitConsistent) {
+  const MeasurementModel m = Model();
+  const Pose2 truth{2.0, 0.03, 0.1};
+  const FrameView view = m.View(truth);
+  ASSERT_TRUE(view.all_blocks_visible) << view.reason;
+  std::mt19937_64 rng(17);
+  std::normal_distribution<double> unit(0.0, 1.0);
+  std::bernoulli_distribution coin(0.5);
+  const int n = 400;
+  double nees_either = 0.0, nees_outer = 0.0;
+  for (int t = 0; t < n; ++t) {
+    std::vector<StripeSample> s;
+    std::vector<EdgeFeature> either, outer;
+    for (const BlockView& bv : view.blocks)
+      for (std::size_t j = 0; j < bv.columns.size(); ++j) {
+        const double sigma = m.noise().RowSigmaPx(m.camera().OpticalDepth(bv.points_V[j]));
+        s.push_back({bv.columns[j], bv.rows[j] + sigma * unit(rng), bv.block});
+      }
+    for (int j = 0; j < 3; ++j) {
+      const Block& b = m.pallet().front_blocks[j];
+      const double sigma = m.noise().EdgeSigmaPx(m.camera().OpticalDepth(truth.TransformPoint({0.0, b.center_y_m})));
+      auto column = [&](int side, EdgeKind kind) {
+        return m.camera().Project(truth.TransformPoint(EdgePoint_P(b, b.width_m, b.bevel_m, side, kind)))->x() +
+               sigma * unit(rng);
+      };
+      for (EdgeKind kind : {EdgeKind::kBevelOuter, EdgeKind::kFlatEnd}) {
+        const EdgeFeature e{column(0, kind), j, 0, kind};
+        either.push_back(e);
+        outer.push_back(e);
+      }
+      const double u = column(1, coin(rng) ? EdgeKind::kBevelOuter : EdgeKind::kFlatEnd);
+      either.push_back({u, j, 1, EdgeKind::kEitherEnd});
+      outer.push_back({u, j, 1, EdgeKind::kBevelOuter});
+    }
+    for (int k = 0; k < 2; ++k) {
+      const FrontFitResult r = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, k == 0 ? either : outer, truth);
+      ASSERT_EQ(r.status, FrontFitStatus::kOk) << r.message;
+      Eigen::Vector3d e = r.X_VP.Vector() - truth.Vector();
+      (k == 0 ? nees_either : nees_outer) += e.dot(r.covariance.ldlt().solve(e)) / n;
+    }
+  }
+  EXPECT_NEAR(nees_either, 3.0, 0.5);
+  EXPECT_GT(nees_outer, 5.0) << "(3 + 16 of the mean's stds)";
+}
 
 TEST(FrontFit, ReportsUnobservableWhenOneBlockFaceHasNoEdges) {
   const MeasurementModel m = Model();
