@@ -179,6 +179,7 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   // kEitherEnd adds half the columns between the bevel's two ends at the initial pose.
   auto inv_edge_of = [&](const EdgeFeature& e) {
     const Block& b = pallet.front_blocks[e.block];
+    if (e.sigma_px > 0.0) return 1.0 / e.sigma_px;
     const double sigma = noise.EdgeSigmaPx(camera.OpticalDepth(initial.TransformPoint({0.0, b.center_y_m})));
     if (e.kind != EdgeKind::kEitherEnd) return 1.0 / sigma;
     const auto u_out = camera.Project(initial.TransformPoint(EdgePoint_P(b, b.width_m, b.bevel_m, e.side, EdgeKind::kBevelOuter)));

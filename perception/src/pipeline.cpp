@@ -575,8 +575,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     // pixel, which would otherwise count against every block a hypothesis adds.
     double ll = c.geometry + c.fit.log_size_prior;
     for (const EdgeFeature& e : c.edges) {
+      if (e.sigma_px > 0.0) continue;  // stripe ends: the segments' widths already score them
       const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, &c.fit, e.kind);
-      double sigma = edge_assoc_sigma;
+      double sigma = e.sigma_px > 0.0 ? e.sigma_px : edge_assoc_sigma;
       if (e.kind == EdgeKind::kEitherEnd)  // plus half the bevel's two ends' distance
         sigma = std::hypot(sigma, 0.5 * std::abs(edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kBevelOuter) -
                                                  edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kFlatEnd)));
@@ -687,6 +688,58 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     return out;
   };
 
+  // The stripe's ends on each assigned block: from the segment's end outward through
+  // the next columns' samples that lie on the block (within its fitted width plus the
+  // wear, and within its chamfer's depth) to the last one. The laser leaves the block at
+  // the bevel's outer end, (b, c -+ w/2), between that column and the next. Kept only
+  // where the stripe then stops or falls behind (not where a nearer surface cuts it, nor
+  // at the ROI's side).
+  auto stripe_ends = [&](const std::vector<int>& seg_of_block, const FrontFitResult& fit) {
+    std::vector<EdgeFeature> out;
+    const Pose2 X_PV = Inverse(fit.X_VP);
+    for (int j = 0; j < n_blocks; ++j) {
+      const int k = seg_of_block[j];
+      if (k < 0 || fit.block_widths_m.size() != static_cast<std::size_t>(n_blocks)) continue;
+      const Segment& sg = det.segments[k];
+      const Block& b = pallet_.front_blocks[j];
+      const double w = fit.block_widths_m[j];
+      for (int dir : {-1, 1}) {  // toward smaller u (the block's left side, +y), larger u (right)
+        const int side = dir < 0 ? 1 : 0;
+        const double bevel = fit.block_bevels_m[j][side];
+        int i = dir < 0 ? sg.first : sg.last;
+        auto on_block = [&](int q) {
+          const Eigen::Vector2d& p = det.points_V[q];
+          if (!p.allFinite()) return false;
+          const Eigen::Vector2d v = X_PV.TransformPoint(p);
+          const double lateral = std::abs(v.y() - b.center_y_m);
+          return lateral <= 0.5 * w + 3.0 * pallet_.wear_sigma_m + 0.002 && v.x() > -0.01 &&
+                 v.x() < bevel + 3.0 * pallet_.wear_sigma_m + 0.01;
+        };
+        const int inner = dir < 0 ? sg.last : sg.first;
+        while (i != inner && !on_block(i)) i -= dir;  // a side face's samples in the segment
+        if (!on_block(i)) continue;
+        while (true) {
+          const int q = i + dir;
+          if (q < 0 || q >= static_cast<int>(det.peaks.size())) break;
+          if (std::abs(det.peaks[q].u_px - det.peaks[i].u_px) > 1.5 || !on_block(q)) break;
+          i = q;
+        }
+        const int next = i + dir;
+        bool valid = true;
+        if (next >= 0 && next < static_cast<int>(det.peaks.size()) &&
+            std::abs(det.peaks[next].u_px - det.peaks[i].u_px) <= 1.5) {
+          // the stripe goes on: valid only if it falls behind the block (a deeper surface)
+          valid = det.points_V[next].allFinite() && det.points_V[i].allFinite() &&
+                  det.points_V[next].x() > det.points_V[i].x() + options_.range_jump_m;
+        }
+        const double u_end = det.peaks[i].u_px + 0.5 * dir;
+        if (u_end <= det.roi.col_min + 1.0 || u_end >= det.roi.col_max - 1.0) valid = false;
+        if (valid) out.push_back({u_end, j, side, EdgeKind::kBevelOuter, options_.stripe_end_sigma_px});
+      }
+    }
+    return out;
+  };
+
   std::vector<Candidate> fitted;
   std::vector<std::string> failures;
   for (const Assignment& a : assignments) {
@@ -776,6 +829,13 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
           associate_edges(a.segment_of_block, c.fit.X_VP, &c.fit, edge_gate);
       if (again.size() >= 2) {
         c.edges = std::move(again);
+        run_fit(c, c.fit.X_VP);
+      }
+    }
+    if (c.fit.status == FrontFitStatus::kOk && options_.stripe_end_features) {
+      std::vector<EdgeFeature> ends = stripe_ends(a.segment_of_block, c.fit);
+      if (!ends.empty()) {
+        c.edges.insert(c.edges.end(), ends.begin(), ends.end());
         run_fit(c, c.fit.X_VP);
       }
     }

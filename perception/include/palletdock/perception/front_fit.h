@@ -50,6 +50,7 @@ struct EdgeFeature {
   int block{0};
   int side{0};  ///< 0: right edge (c - w/2), 1: left edge (c + w/2)
   EdgeKind kind{EdgeKind::kOuterCorner};
+  double sigma_px{0.0};  ///< > 0: this std instead of the noise model's edge std (a stripe end)
 };
 
 /// The laser-plane point (pallet frame) of an edge of `block` with width `width_m` and,

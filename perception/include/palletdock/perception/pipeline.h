@@ -114,6 +114,10 @@ struct PerceptionOptions {
   /// A block side with one image edge: fit it as either end of the bevel
   /// (EdgeKind::kEitherEnd) instead of choosing one reading per hypothesis.
   bool either_end_for_single_edges{true};
+  /// Fit each assigned block's stripe ends (where the laser leaves its chamfers, the
+  /// bevels' outer ends) as features of std stripe_end_sigma_px.
+  bool stripe_end_features{true};
+  double stripe_end_sigma_px{0.5};
   double log_missing_edge{-2.0};  ///< log P(no image edge at an assigned block's side)
   double edge_gate_px{1.5};       ///< an image edge is associated within this of its prediction
   /// Added in quadrature to the edge noise when an edge's residual scores its hypothesis.
