@@ -173,6 +173,50 @@ TEST(RenderedFrames, ReportedStdMatchesTheScatterOverFrames) {
   }
 }
 
+// A worn pallet (every block's width and bevels off nominal by N(0, 4 mm^2)) faced
+// squarely at 1 m: its bevels' outer ends are dark in the image, and only the flat
+// faces' ends are found, whose places carry the bevels' wear. The stripe's ends on each
+// block (the laser leaving the chamfers at the outer ends) do not: with them the
+// reported y std stays under 1 mm, and without them it is about 1.9 mm. Over 40 pallets
+// the y error must stay consistent with what is reported: the mean of e_y^2 / P_yy is 1
+// with std sqrt(2 / 40) = 0.22 for a Gaussian error; 0.3-2.0 allows the non-Gaussian
+// wear draws (clamped bevels) and the small sample.
+TEST(RenderedFrames, WornPalletSeenSquarelyIsMeasuredByItsStripeEnds) {
+  Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/worn.json");
+  s.sensor_noise.calibration_error = false;
+  for (bool ends : {true, false}) {
+    PerceptionOptions o;
+    o.stripe_end_features = ends;
+    const Perception perception(s.camera, s.pallet, s.sensor_noise, o);
+    double reported = 0.0, nees_y = 0.0;
+    const int n = 40;
+    for (int t = 0; t < n; ++t) {
+      const sim::Scene scene(s, 500 + static_cast<std::uint64_t>(t));
+      const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 1), s.render);
+      const Pose2 truth{1.0 + 0.002 * (t % 3), 0.001 * (t % 5), 0.0};
+      const sim::RenderedFrame frame = renderer.Render(truth, 900 + static_cast<std::uint64_t>(t));
+      Gaussian3 prior;
+      prior.mean = truth.Vector();
+      prior.covariance = Eigen::Vector3d(1e-4, 1e-4, 1e-3).asDiagonal();
+      const Observation obs = perception.Process(frame.image, prior);
+      ASSERT_TRUE(obs.HasPose()) << obs.message;
+      const PoseHypothesis& h = obs.hypotheses.front();
+      const double ey = h.X_VP.y - truth.y;
+      reported += std::sqrt(h.covariance(1, 1)) / n;
+      nees_y += ey * ey / h.covariance(1, 1) / n;
+    }
+    std::printf("stripe ends %s: reported y std %.2f mm, mean e_y^2 / P_yy %.2f\n", ends ? "on" : "off",
+                1e3 * reported, nees_y);
+    if (ends) {
+      EXPECT_LT(reported, 1e-3);
+      EXPECT_GT(nees_y, 0.3);
+      EXPECT_LT(nees_y, 2.0);
+    } else {
+      EXPECT_GT(reported, 1.2e-3) << "without the stripe ends the bevels' wear should show";
+    }
+  }
+}
+
 TEST(RenderedFrames, NoPalletInViewGivesNoPose) {
   Rig rig(Default());
   const sim::RenderedFrame f = rig.renderer.Render({2.0, 3.0, 0.0}, 1);  // 3 m to the side: outside the view
