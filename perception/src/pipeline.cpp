@@ -577,7 +577,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     for (const EdgeFeature& e : c.edges) {
       if (e.sigma_px > 0.0) continue;  // stripe ends: the segments' widths already score them
       const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, &c.fit, e.kind);
-      double sigma = e.sigma_px > 0.0 ? e.sigma_px : edge_assoc_sigma;
+      double sigma = edge_assoc_sigma;
       if (e.kind == EdgeKind::kEitherEnd)  // plus half the bevel's two ends' distance
         sigma = std::hypot(sigma, 0.5 * std::abs(edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kBevelOuter) -
                                                  edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kFlatEnd)));
@@ -699,7 +699,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     const Pose2 X_PV = Inverse(fit.X_VP);
     for (int j = 0; j < n_blocks; ++j) {
       const int k = seg_of_block[j];
-      if (k < 0 || fit.block_widths_m.size() != static_cast<std::size_t>(n_blocks)) continue;
+      if (k < 0 || fit.block_widths_m.size() != static_cast<std::size_t>(n_blocks) ||
+          fit.block_bevels_m.size() != static_cast<std::size_t>(n_blocks))
+        continue;
       const Segment& sg = det.segments[k];
       const Block& b = pallet_.front_blocks[j];
       const double w = fit.block_widths_m[j];
