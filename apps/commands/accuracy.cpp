@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <random>
 
@@ -28,6 +29,7 @@ struct Options : PosedFramesOptions {
   std::string roi{"prior"};
   bool calibration_error{false};
   double jitter_m{0.003};
+  int scenes{1};
 };
 
 double LogSlope(const std::vector<double>& x, const std::vector<double>& y) {
@@ -52,9 +54,10 @@ int Run(const Options& o) {
   const perception::Perception perception(s.camera, s.pallet, s.sensor_noise);
   std::printf(
       "palletdock accuracy: scenario %s (%s), %d frames per range, lateral %.3f m, yaw %.1f deg, seed %llu,\n"
-      "  roi %s, jitter %.1f mm, calibration error %s; errors of the best hypothesis against the truth\n",
+      "  roi %s, jitter %.1f mm, calibration error %s, %d scene(s) per range; errors of the best\n"
+      "  hypothesis against the truth\n",
       s.name.c_str(), o.scenario.c_str(), o.frames, o.lateral_m, o.yaw_deg, static_cast<unsigned long long>(o.seed),
-      o.roi.c_str(), 1e3 * o.jitter_m, o.calibration_error ? "on" : "off");
+      o.roi.c_str(), 1e3 * o.jitter_m, o.calibration_error ? "on" : "off", o.scenes);
   std::printf("  std/crlb and reported/std per component; mm for x and y, mrad for theta\n\n");
   std::printf("%5s %5s | %7s %7s %7s | %6s %6s %7s | %6s %6s %7s | %5s %5s %5s | %5s %5s %5s | %6s %6s | %6s | %6s\n",
               "range", "valid", "bias x", "bias y", "bias th", "std x", "std y", "std th", "crlb x", "crlb y",
@@ -65,8 +68,21 @@ int Run(const Options& o) {
     const double r = ranges[ri];
     const Pose2 X{r, o.lateral_m, o.yaw_deg * kDeg};
     const std::uint64_t trial = o.seed * 1000 + ri;
-    const sim::Scene scene(s, trial);
-    const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, trial), s.render);
+    // Scene k (of --scenes) and its camera from trial + 100000 k; frame f in scene f mod K.
+    std::unique_ptr<sim::Scene> scene;
+    std::unique_ptr<sim::Renderer> renderer;
+    int scene_index = -1;
+    auto renderer_for = [&](int f) -> const sim::Renderer& {
+      const int k = f % o.scenes;
+      if (k != scene_index) {
+        const std::uint64_t seed = trial + 100000ULL * static_cast<std::uint64_t>(k);
+        renderer.reset();
+        scene = std::make_unique<sim::Scene>(s, seed);
+        renderer = std::make_unique<sim::Renderer>(*scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, seed), s.render);
+        scene_index = k;
+      }
+      return *renderer;
+    };
     const MeasurementPrediction pred = model.Predict(X);
     const MeasurementPrediction crlb = model.CramerRaoBound(X);
     Gaussian3 prior;
@@ -86,7 +102,7 @@ int Run(const Options& o) {
       // quantisation varies from frame to frame as over real poses.
       std::uniform_real_distribution<double> jit(-o.jitter_m, o.jitter_m);
       const Pose2 Xf{X.x + jit(rng), X.y + jit(rng), X.theta + jit(rng) / 0.35};
-      const sim::RenderedFrame frame = renderer.Render(Xf, trial * 100000 + f);
+      const sim::RenderedFrame frame = renderer_for(f).Render(Xf, trial * 100000 + f);
       perception::PerceptionDetails d;
       std::optional<Gaussian3> p;
       if (o.roi == "prior") {  // a prediction off the truth by its own covariance, as a filter's would be
@@ -153,6 +169,7 @@ int Run(const Options& o) {
     const nlohmann::json out{{"scenario", s.name},       {"frames", o.frames},
                              {"lateral_m", o.lateral_m}, {"yaw_rad", o.yaw_deg * kDeg},
                              {"seed", o.seed},           {"calibration_error", o.calibration_error},
+                             {"scenes", o.scenes},
                              {"ranges", rows},           {"exponents", {{"x", ex}, {"y", ey}, {"theta", et}}}};
     WriteOutputFile(o.json_out, out.dump(2) + "\n", "--json");
   }
@@ -171,6 +188,11 @@ const CommandRegistration kRegistration("accuracy", [](CLI::App& app, int* exit_
   cmd->add_option("--jitter", opts->jitter_m, "per-frame pose jitter half-width, m (theta: this over 0.35 m)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--scenes", opts->scenes,
+                  "distinct scenes (layouts of loads, distractors, wear) per range, frame f in scene f mod N; "
+                  "above 1 the misassociation rate is over layouts, not one layout's")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("--calibration-error", opts->calibration_error,
                 "render with the scenario's calibration error (off: the CRLB study)");
   cmd->callback([opts, exit_code] { *exit_code = Run(*opts); });

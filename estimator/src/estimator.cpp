@@ -1,5 +1,6 @@
 #include "palletdock/estimator/estimator.h"
 
+
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
@@ -211,6 +212,21 @@ Estimator::Sensitivities Estimator::Sensitivity(const PoseHypothesis& h) const {
   return S;
 }
 
+namespace {
+// Whether history `label` ("a|b|c") is history `key` or one that extends it.
+bool ExtendsHistory(const std::string& label, const std::string& key) {
+  return label.compare(0, key.size(), key) == 0 && (label.size() == key.size() || label[key.size()] == '|');
+}
+}  // namespace
+
+const Estimator::Sensitivities* Estimator::PostureSensitivity(const std::string& label, const State& s) {
+  const Sensitivities* found = nullptr;
+  std::size_t longest = 0;
+  for (const auto& [key, S] : s.posture_s)
+    if (key.size() >= longest && ExtendsHistory(label, key)) found = &S, longest = key.size();
+  return found;
+}
+
 Eigen::Matrix3d Estimator::OwnCovariance(const PoseHypothesis& h, const Sensitivities& S) const {
   const auto S_s = S.rightCols<kSizeParameters>();
   if (S_s.isZero()) return h.covariance;
@@ -245,7 +261,7 @@ void Estimator::Predict(const Control& u, const Eigen::Matrix3d& Q_u, double dt_
     // A move ends the posture: the next frames' common error is a new, independent one.
     if (moved) next.cross[i].rightCols<3>().setZero();
   }
-  if (moved) next.posture_b.reset();
+  if (moved) next.posture_b.reset(), next.posture_s.clear();
   if (moved && next.gated_streak > 0) next.gated_streak_moved = true;
   next.belief.time_s += dt_s;
   if (!next.belief.mixture.components.empty()) next.belief.roi = next.belief.mixture.MomentMatched();
@@ -273,6 +289,7 @@ void Estimator::Initialise(const Observation& o, const std::vector<double>& log_
     const Eigen::Matrix3d B = PostureB(o, s);
     Gaussian3 g{z, Symmetric(FrameCovariance(OwnCovariance(h, S), B) + S_sigma * S.transpose())};
     mixture.components.push_back({std::exp(log_p[j]), g, ChildLabel("", h.label, j)});
+    s->posture_s.emplace_back(mixture.components.back().label, S);
     ConsiderCross cr = ConsiderCross::Zero();
     if (options_.systematic == SystematicNoise::kConsider) cr.leftCols<kConsiderParameters>() = -S_sigma;
     cr.rightCols<3>() = -B;
@@ -334,6 +351,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
     sensitivity.push_back(Sensitivity(h));
     own.push_back(OwnCovariance(h, sensitivity.back()));
   }
+  std::vector<std::pair<std::string, Sensitivities>> new_posture_s;
   const Eigen::Matrix3d B = PostureB(o, &next);
   const auto& parents = next.belief.mixture.components;
   for (std::size_t i = 0; i < parents.size(); ++i) {
@@ -342,9 +360,10 @@ UpdateSummary Estimator::Update(const Observation& o) {
     const Eigen::Matrix3d& P = parent.gaussian.covariance;
     const ConsiderCross& C = next.cross[i];
     const double log_w_parent = std::log(parent.weight);
+    const Sensitivities* posture_S = PostureSensitivity(parent.label, next);
     for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
       const PoseHypothesis& h = o.hypotheses[j];
-      const Sensitivities& S = sensitivity[j];
+      const Sensitivities& S = posture_S != nullptr ? *posture_S : sensitivity[j];
       const Sensitivities S_sigma = S * consider_variance_.asDiagonal();
       const Eigen::Matrix3d systematic = S_sigma * S.transpose();
       const Sensitivities C_c = C.leftCols<kConsiderParameters>();
@@ -384,6 +403,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
       child.gaussian.covariance =
           Symmetric(P - K * P_xz.transpose() - P_xz * K.transpose() + K * S_inn * K.transpose());
       child.label = ChildLabel(parent.label, h.label, j);
+      if (posture_S == nullptr) new_posture_s.emplace_back(child.label, S);
       children.push_back(std::move(child));
       ConsiderCross child_c = C - K * P_zc;
       if (!consider) child_c.leftCols<kConsiderParameters>().setZero();
@@ -435,6 +455,12 @@ UpdateSummary Estimator::Update(const Observation& o) {
                     std::to_string(summary.pruned) + " pruned, " + std::to_string(summary.merged) + " merged";
   next.belief.mixture = std::move(mixture);
   next.cross = std::move(child_cross);
+  // The posture's sensitivities of the histories that survived.
+  for (auto& e : new_posture_s) next.posture_s.push_back(std::move(e));
+  std::erase_if(next.posture_s, [&](const auto& e) {
+    return std::none_of(next.belief.mixture.components.begin(), next.belief.mixture.components.end(),
+                        [&](const MixtureComponent& c) { return ExtendsHistory(c.label, e.first); });
+  });
   next.belief.roi = next.belief.mixture.MomentMatched();
   next.misses = 0;
   next.gated_streak = 0;

@@ -1,15 +1,32 @@
 #include "palletdock/mission/rendered_source.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace palletdock::mission {
 
+namespace {
+// The number of samples of segment `s` whose column shows block j's face or bevel.
+int OwnSamples(const perception::Segment& s, int j, const perception::PerceptionDetails& d,
+               const sim::FrameTruth& truth) {
+  int own = 0;
+  for (int i = s.first; i <= s.last; ++i) {
+    const auto u = static_cast<std::size_t>(std::lround(d.peaks[static_cast<std::size_t>(i)].u_px));
+    if (u >= truth.columns.size()) continue;
+    const sim::ColumnTruth& c = truth.columns[u];
+    own += c.block == j && (c.label == sim::SurfaceLabel::kBlockFace || c.label == sim::SurfaceLabel::kBevel);
+  }
+  return own;
+}
+}  // namespace
+
 bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetails& d, const sim::FrameTruth& truth,
                      bool allow_missed_blocks) {
-  int assigned = 0;
+  int assigned = 0, visible = 0;
   for (int j = 0; j < static_cast<int>(h.segment_of_block.size()); ++j) {
     int face_columns = 0;
     for (const sim::ColumnTruth& c : truth.columns) face_columns += c.block == j && c.label == sim::SurfaceLabel::kBlockFace;
+    visible += face_columns >= 3;
     const int k = h.segment_of_block[static_cast<std::size_t>(j)];
     if (k < 0) {
       if (face_columns >= 3 && !allow_missed_blocks) return false;
@@ -18,16 +35,11 @@ bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetail
     ++assigned;
     if (k >= static_cast<int>(d.segments.size())) return false;
     const perception::Segment& s = d.segments[static_cast<std::size_t>(k)];
-    int own = 0;
-    for (int i = s.first; i <= s.last; ++i) {
-      const auto u = static_cast<std::size_t>(std::lround(d.peaks[static_cast<std::size_t>(i)].u_px));
-      if (u >= truth.columns.size()) continue;
-      const sim::ColumnTruth& c = truth.columns[u];
-      own += c.block == j && (c.label == sim::SurfaceLabel::kBlockFace || c.label == sim::SurfaceLabel::kBevel);
-    }
-    if (2 * own <= s.Samples()) return false;
+    if (2 * OwnSamples(s, j, d, truth) <= s.Samples()) return false;
   }
-  return !allow_missed_blocks || assigned >= 2;
+  // Two assigned blocks, or every block in view when fewer than two are (the others
+  // hidden by a load or outside the image): a one-block hypothesis is then the truth.
+  return !allow_missed_blocks || assigned >= std::min(2, visible);
 }
 
 RenderedObservationSource::RenderedObservationSource(const Scenario& scenario,

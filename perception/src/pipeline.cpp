@@ -71,6 +71,10 @@ void PerceptionOptions::Validate(const std::string& name) const {
                           "must be a log-probability <= 0 (" + std::to_string(log_missing_edge) + ")");
   positive("coplanar_sigma_m", coplanar_sigma_m);
   positive("parallel_sigma_rad", parallel_sigma_rad);
+  positive("occluder_depth_span_m", occluder_depth_span_m);
+  if (!std::isfinite(log_occluder_prior) || log_occluder_prior > 0.0)
+    throw ValidationError(name + ".log_occluder_prior",
+                          "must be a log-probability <= 0 (" + std::to_string(log_occluder_prior) + ")");
   if (!std::isfinite(edge_systematic_px) || edge_systematic_px < 0.0)
     throw ValidationError(name + ".edge_systematic_px", "must be >= 0 (" + std::to_string(edge_systematic_px) + ")");
   if (!(max_segment_m > min_segment_m))
@@ -446,6 +450,42 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   const double log_width_clutter = -std::log(options_.max_segment_m - options_.min_segment_m);
   const double log_place_clutter = -std::log(lateral_span_m) - std::log(depth_span_m) - std::log(std::numbers::pi);
   auto log_normal = [](double r, double sigma) { return -0.5 * r * r / (sigma * sigma) - std::log(sigma) - 0.5 * kLog2Pi; };
+  // The assigned segments' lines (each one's offset at its centroid and slope, with
+  // their variances plus half the systematic terms each) about one common front line
+  // x = a + b y: the log-density of the others given the first (flat prior on a, b),
+  // false when a segment's standardised residual is beyond the gate. Jointly, so that a
+  // third block is held to the direction that the outer two fix over their whole
+  // spacing, not to what its neighbour's short line allows.
+  auto coplanar = [&](const std::vector<int>& seg_of_block, double& geometry) {
+    std::vector<const SegmentLine*> ls;
+    for (int k : seg_of_block)
+      if (k >= 0) ls.push_back(&seg_lines[k]);
+    const int n = static_cast<int>(ls.size());
+    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(2 * n, 2);
+    Eigen::VectorXd z(2 * n), w(2 * n);
+    double log_det_obs = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const SegmentLine& l = *ls[i];
+      H(2 * i, 0) = 1.0, H(2 * i, 1) = l.y, H(2 * i + 1, 1) = 1.0;
+      z(2 * i) = l.x, z(2 * i + 1) = l.slope;
+      const double ps = options_.parallel_sigma_rad * (1.0 + l.slope * l.slope);  // in slope
+      w(2 * i) = l.var_x + 0.5 * options_.coplanar_sigma_m * options_.coplanar_sigma_m;
+      w(2 * i + 1) = l.var_slope + 0.5 * ps * ps;
+      log_det_obs += std::log(2.0 * std::numbers::pi * w(2 * i)) + std::log(2.0 * std::numbers::pi * w(2 * i + 1));
+      if (i > 0) geometry += std::log(1.0 + l.slope * l.slope);  // slope -> angle density
+    }
+    const Eigen::MatrixXd Wi = w.cwiseInverse().asDiagonal();
+    const Eigen::Matrix2d info = H.transpose() * Wi * H;
+    const Eigen::Matrix2d P = info.inverse();
+    const Eigen::Vector2d ab = P * (H.transpose() * Wi * z);
+    const Eigen::VectorXd r = z - H * ab;
+    const Eigen::MatrixXd Sr = Eigen::MatrixXd(w.asDiagonal()) - H * P * H.transpose();
+    for (int i = 0; i < 2 * n; ++i)
+      if (Sr(i, i) > 0.0 && std::abs(r(i)) > options_.gate_sigmas * std::sqrt(Sr(i, i))) return false;
+    const double chi2 = r.dot(Wi * r);
+    geometry += -0.5 * chi2 - 0.5 * log_det_obs + 0.5 * std::log(std::pow(2.0 * std::numbers::pi, 2) * P.determinant());
+    return true;
+  };
   std::vector<Assignment> assignments;
   std::vector<int> current(n_blocks, -1);
   std::function<void(int, int)> enumerate = [&](int block, int next_cand) {
@@ -469,33 +509,18 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
             -0.5 * rw * rw - std::log(hi - lo + std::sqrt(2.0 * std::numbers::pi) * sw) - log_width_clutter;
         if (prev >= 0) {
           // Placed as a block beside its neighbour instead of anywhere: the spacing of the
-          // midpoints, and the two lines' coplanarity and parallelism with the variances
-          // of their summaries plus the systematic terms.
+          // midpoints (the offsets and directions are scored jointly below).
           const Segment& sp = det.segments[current[prev]];
-          const SegmentLine& l = seg_lines[current[j]];
-          const SegmentLine& lp = seg_lines[current[prev]];
-          if (!l.valid || !lp.valid) return;
+          if (!seg_lines[current[j]].valid || !seg_lines[current[prev]].valid) return;
           const double d = (midpoint(s) - midpoint(sp)).norm();
           const double rs = d - std::abs(bj.center_y_m - pallet_.front_blocks[prev].center_y_m);
           if (std::abs(rs) > options_.gate_sigmas * options_.spacing_sigma_m) return;
-          const double w = 1.0 / l.var_slope, wp = 1.0 / lp.var_slope;
-          const double slope = (w * l.slope + wp * lp.slope) / (w + wp);
-          const double dy = l.y - lp.y;
-          const double rc = (l.x - lp.x) - slope * dy;
-          const double sc = std::sqrt(l.var_x + lp.var_x + dy * dy / (w + wp) +
-                                      options_.coplanar_sigma_m * options_.coplanar_sigma_m);
-          if (std::abs(rc) > options_.gate_sigmas * sc) return;
-          const double ra = std::atan(l.slope) - std::atan(lp.slope);
-          const double sa = std::sqrt(l.var_slope / std::pow(1.0 + l.slope * l.slope, 2) +
-                                      lp.var_slope / std::pow(1.0 + lp.slope * lp.slope, 2) +
-                                      options_.parallel_sigma_rad * options_.parallel_sigma_rad);
-          if (std::abs(ra) > options_.gate_sigmas * sa) return;
-          a.geometry += log_normal(rs, options_.spacing_sigma_m) + log_normal(rc, sc) + log_normal(ra, sa) -
-                        log_place_clutter;
+          a.geometry += log_normal(rs, options_.spacing_sigma_m) - log_place_clutter;
         }
         prev = j;
       }
       if (assigned == 0) return;
+      if (assigned >= 2 && !coplanar(current, a.geometry)) return;
       a.prescore = a.geometry + (n_blocks - assigned) * options_.log_hidden;
       assignments.push_back(a);
       return;
@@ -588,6 +613,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       if (c.hypothesis.segment_of_block[j] >= 0)
         for (int side = 0; side < 2; ++side)
           if (side_edges(c.edges, j, side) == 0) ll += options_.log_missing_edge;
+    const Pose2 X_PV = Inverse(c.fit.X_VP);
+    std::vector<bool> used_occluders(det.segments.size(), false);
     for (int j = 0; j < n_blocks; ++j) {
       if (c.hypothesis.segment_of_block[j] >= 0) continue;
       // A block left unassigned costs only if it would be in the image: log_occluded
@@ -605,10 +632,44 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       const Eigen::RowVector3d J(1.0, 0.0, -std::cos(c.fit.X_VP.theta) * b.center_y_m);
       const double margin =
           options_.range_jump_m + 3.0 * std::sqrt(std::max(0.0, (J * c.fit.covariance * J.transpose())(0, 0)));
+      // A block-sized segment this hypothesis leaves unassigned, over most of the block's
+      // columns, at its face or in front of it (within occluder_depth_span_m) and
+      // parallel to it: the load or object hiding it. Scored as that occluder (placed
+      // uniformly over the depth span and the laterals at which it covers the block,
+      // parallel as a block is) instead of as clutter placed anywhere; a flush load face
+      // then no longer has only "it is the block" to explain it.
+      double occluder = -std::numeric_limits<double>::infinity();
+      int occluder_k = -1;
+      for (int k : cand) {
+        const SegmentLine& l = seg_lines[k];
+        if (!l.valid || used_occluders[k] ||
+            std::find(c.hypothesis.segment_of_block.begin(), c.hypothesis.segment_of_block.end(), k) !=
+                c.hypothesis.segment_of_block.end())
+          continue;
+        const Segment& sk = det.segments[k];
+        if (2.0 * (std::min(sk.u_right_px, u_hi) - std::max(sk.u_left_px, u_lo)) < u_hi - u_lo) continue;
+        const Eigen::Vector2d p_P = X_PV.TransformPoint({l.x, l.y});
+        const double sd = std::sqrt(l.var_x + (J * c.fit.covariance * J.transpose())(0, 0));
+        if (p_P.x() > 3.0 * sd + options_.coplanar_sigma_m || p_P.x() < -options_.occluder_depth_span_m) continue;
+        const double ra = std::atan(l.slope) + c.fit.X_VP.theta;
+        const double sa = std::sqrt(l.var_slope / std::pow(1.0 + l.slope * l.slope, 2) +
+                                    options_.parallel_sigma_rad * options_.parallel_sigma_rad);
+        if (std::abs(ra) > options_.gate_sigmas * sa) continue;
+        const double gain = -std::log(options_.occluder_depth_span_m) - std::log(sk.width_m + b.width_m) +
+                            log_normal(ra, sa) - log_place_clutter;
+        if (gain > occluder) occluder = gain, occluder_k = k;
+      }
       int nearer = 0;
       for (std::size_t i = 0; i < det.peaks.size(); ++i)
         if (det.peaks[i].u_px >= u_lo && det.peaks[i].u_px <= u_hi && det.points_V[i].x() < face_x - margin) ++nearer;
-      ll += 2 * nearer > u_hi - u_lo ? options_.log_occluded : options_.log_hidden;
+      const double unseen = 2 * nearer > u_hi - u_lo ? options_.log_occluded : options_.log_hidden;
+      // The likelier of the two explanations (they exclude each other).
+      if (occluder_k >= 0 && options_.log_occluder_prior + occluder > unseen) {
+        used_occluders[occluder_k] = true;
+        ll += options_.log_occluder_prior + occluder;
+      } else {
+        ll += unseen;
+      }
     }
     for (const EdgeFeature& e : c.edges)
       if (e.kind == EdgeKind::kFlatEnd && side_edges(c.edges, e.block, e.side) == 1) ll += options_.log_missed_bevel;
@@ -627,7 +688,10 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     for (int j = n_blocks - 1; j >= 0; --j) {  // as seen in the image, left to right
       if (!l.empty()) l += "-";
       l += seg_of_block[j] >= 0 ? BlockName(j, n_blocks) : "_";
-      if (seg_of_block[j] < 0) hidden += (hidden.empty() ? "" : ",") + BlockName(j, n_blocks);
+      if (seg_of_block[j] < 0) {
+        if (!hidden.empty()) hidden += ",";
+        hidden += BlockName(j, n_blocks);
+      }
     }
     if (!hidden.empty()) l += " (" + hidden + " not seen)";
     for (const EdgeFeature& e : edges)

@@ -8,6 +8,7 @@
 #include <random>
 
 #include "palletdock/estimator/estimator.h"
+#include "palletdock/model/scenario.h"
 
 namespace palletdock::estimator {
 namespace {
@@ -384,6 +385,57 @@ TEST(Estimator, FramesAtOnePostureShareTheirCommonErrorAndAMoveEndsIt) {
   est.Update(o);
   const Eigen::Matrix3d after = (before.inverse() + R.inverse()).inverse();
   EXPECT_LT((est.belief().mixture.components[0].gaussian.covariance - after).norm(), 1e-6 * after.norm());
+}
+
+// The calibration is the same for every frame at a posture, but perception's reported
+// sensitivity differs a little from frame to frame and between assignments (the fitted
+// pose, the blocks used). Given as exact, those differences let the filter read the
+// calibration out of the frames and shrink the pose's covariance below the
+// calibration's own part (rendered frames at 4 m: x std 19 -> 10 mm in three frames,
+// e^2/P 1.7). Each history keeps the sensitivity it took at the posture's first frame:
+// three frames whose S differ by 20 % give exactly what three with the first S give; a
+// move ends the posture and the next frame's S is used.
+TEST(Estimator, FramesAtOnePostureKeepTheFirstFramesCalibrationSensitivity) {
+  const Scenario sc;
+  const MeasurementModel model = sc.MakeMeasurementModel();
+  ASSERT_TRUE(sc.sensor_noise.calibration_error);
+  const Pose2 X{4.0, 0.05, 0.1};
+  const Eigen::Matrix<double, 3, 4> S = model.CalibrationSensitivity(X);
+  const Eigen::Matrix3d R = model.Predict(X, 16).random;
+  auto run = [&](const std::vector<double>& theta_scale, bool move_before_last) {
+    EstimatorOptions o;
+    o.gate_probability = 1.0 - 1e-12;
+    Estimator est(o, std::nullopt, &model);
+    for (std::size_t f = 0; f < theta_scale.size(); ++f) {
+      if (f > 0) {
+        const bool move = move_before_last && f + 1 == theta_scale.size();
+        est.Predict(move ? Control{1e-9, 0.0, 0.0} : Control{}, Eigen::Matrix3d::Zero(), 0.1);
+      }
+      Observation obs;
+      obs.time_s = 0.1 * static_cast<double>(f);
+      obs.sequence = f + 1;
+      obs.status = ObservationStatus::kOk;
+      Eigen::Matrix<double, 3, 4> Sf = S;
+      Sf.row(2) *= theta_scale[f];
+      obs.hypotheses = {{X, R, 0.0, "R-M-L", {0, 1, 2}}};
+      obs.hypotheses[0].calibration_sensitivity = Sf;
+      est.Update(obs);
+    }
+    return Eigen::Matrix3d(est.belief().mixture.components.front().gaussian.covariance);
+  };
+  const Eigen::Matrix3d same = run({1.0, 1.0, 1.0}, false);
+  const Eigen::Matrix3d varied = run({1.0, 1.2, 0.8}, false);
+  EXPECT_LT((varied - same).norm(), 1e-12 * same.norm()) << varied << "\n\n" << same;
+  // x keeps its calibration part (18 mm at 4 m): the frames average only the rest.
+  const auto& n = sc.sensor_noise;
+  const Eigen::Vector4d var(n.baseline_sigma_m * n.baseline_sigma_m, n.tilt_sigma_rad * n.tilt_sigma_rad,
+                            n.focal_sigma_px * n.focal_sigma_px, n.yaw_sigma_rad * n.yaw_sigma_rad);
+  const double calibration_xx = (S * var.asDiagonal() * S.transpose())(0, 0);
+  EXPECT_GE(same(0, 0), calibration_xx);
+  // After a move the third frame's own sensitivity counts: not the same as the first's.
+  const Eigen::Matrix3d moved_same = run({1.0, 1.0, 1.0}, true);
+  const Eigen::Matrix3d moved_varied = run({1.0, 1.0, 0.8}, true);
+  EXPECT_GT((moved_varied - moved_same).norm(), 1e-6 * moved_same.norm());
 }
 
 }  // namespace

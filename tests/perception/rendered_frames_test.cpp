@@ -247,6 +247,40 @@ TEST(RenderedFrames, OneBlockOccludedLeavesItUnassignedAndThePoseGood) {
   EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25);
 }
 
+// A clutter scene (scenario seed 7057) whose load boxes hang below the deck in front of
+// the left and middle blocks, a few centimetres ahead of their faces and about as wide
+// as the middle block; of the right block 45 columns show. Scored as clutter placed
+// anywhere, the box before the middle block had only "it is the block" to explain it,
+// and that one-block hypothesis won, 59 mm deep. Scored as the occluder of the blocks it
+// covers (log_occluder_prior), the box leaves the right block's true hypothesis best.
+TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
+  Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
+  s.sensor_noise.calibration_error = false;
+  const sim::Scene scene(s, 7057);
+  const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 9057), s.render);
+  const Pose2 truth{2.4557072862531761, 0.081316852733975931, -14.815831900018324 * kDeg};
+  const sim::RenderedFrame f = renderer.Render(truth, 5057);
+  Gaussian3 prior;
+  prior.mean = truth.Vector();
+  prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
+  PerceptionOptions without;
+  without.log_occluder_prior = -1000.0;  // the occluder explanation never the likelier
+  for (const bool occluder : {true, false}) {
+    const Perception perception(s.camera, s.pallet, s.sensor_noise, occluder ? PerceptionOptions{} : without);
+    PerceptionDetails d;
+    const Observation o = perception.Process(f.image, prior, &d);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    const PoseHypothesis& h = o.hypotheses.front();
+    if (occluder) {
+      EXPECT_TRUE(AssignmentIsTrue(h, d, f.truth)) << h.label;
+      EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25) << h.label;
+    } else {  // the case this guards against: the load taken for the middle block
+      EXPECT_FALSE(AssignmentIsTrue(h, d, f.truth)) << h.label;
+      EXPECT_GT(std::abs(h.X_VP.x - truth.x), 0.03) << h.label;
+    }
+  }
+}
+
 TEST(RenderedFrames, RedDistractorBesideThePalletIsNotTakenForABlock) {
   Rig rig(Default());
   const Pose2 truth{2.5, 0.0, 0.0};

@@ -154,6 +154,10 @@ class Estimator {
     // The covariance of the current posture's common measurement error, fixed at the
     // posture's first frame (the same error for every frame there) and cleared by a move.
     std::optional<Eigen::Matrix3d> posture_b{};
+    // The consider sensitivity of each association history at the current posture: the
+    // hypothesis's that updated it first there, keyed by the child's label; its later
+    // children at the posture take it over. Cleared by a move.
+    std::vector<std::pair<std::string, Eigen::Matrix<double, 3, kConsiderParameters>>> posture_s{};
     int misses{0};
     int gated_streak{0};         // consecutive ok observations gated out entirely
     bool gated_streak_moved{false};  // a move happened within the streak
@@ -164,6 +168,15 @@ class Estimator {
   using Sensitivities = Eigen::Matrix<double, 3, kConsiderParameters>;
   // d(pose)/d(consider parameters) of a hypothesis: calibration, then block sizes.
   Sensitivities Sensitivity(const PoseHypothesis& h) const;
+  // The consider sensitivity that a component with history `label` took at the
+  // current posture (State::posture_s: the entry whose key is `label` or a history it
+  // extends), or null at the posture's first update of that history. The calibration
+  // and the blocks are the same for every frame at a posture; perception's sensitivity
+  // differs a little from frame to frame and from one assignment to another (its fitted
+  // pose, the blocks it used), and a filter given those differences as exact reads the
+  // calibration out of them and shrinks its covariance below the calibration's part
+  // (docs/estimator.md).
+  static const Sensitivities* PostureSensitivity(const std::string& label, const State& s);
   // The hypothesis's covariance less what the consider parameters it reports already
   // put into it (its block sizes' part, under kConsider).
   Eigen::Matrix3d OwnCovariance(const PoseHypothesis& h, const Sensitivities& S) const;

@@ -7,12 +7,12 @@
 ///
 /// The true associations of a frame: the hypotheses in which every block assigned a
 /// segment gets one whose stripe samples lie mostly on that block's face or bevel in
-/// the renderer's column truth, at least two blocks being assigned
-/// (TrueAssociation with allow_missed_blocks). A block left unassigned although its
-/// face is in view (perception's "M not seen") is not a wrong association: the pose
-/// rests on the blocks it did assign, correctly. Hypotheses that differ only in a
-/// missed bevel are all true. When no hypothesis qualifies, the frame has no true
-/// association.
+/// the renderer's column truth, at least two blocks being assigned, or every block in
+/// view when fewer than two are (TrueAssociation with allow_missed_blocks). A block
+/// left unassigned although its face is in view (perception's "M not seen") is not a
+/// wrong association: the pose rests on the blocks it did assign, correctly. Hypotheses
+/// that differ only in a missed bevel are all true. When no hypothesis qualifies, the
+/// frame has no true association.
 #pragma once
 
 #include <cstdint>
@@ -33,7 +33,7 @@ namespace palletdock::mission {
 /// as the renderer's `truth` says: each assigned segment's samples lie mostly on its
 /// block's face or bevel, and (unless allow_missed_blocks) every block whose face shows
 /// in at least three columns is assigned; with allow_missed_blocks at least two blocks
-/// must be assigned.
+/// must be assigned, or every such block when fewer than two show.
 bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetails& details,
                      const sim::FrameTruth& truth, bool allow_missed_blocks = false);
 

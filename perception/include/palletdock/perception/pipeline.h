@@ -18,14 +18,19 @@
 ///   for each assigned segment: log p(width | its block) - log p(width | clutter)
 ///     (flat over the face with or without bevels, Gaussian shoulders; clutter uniform
 ///     over the candidate widths)
-/// + for each assigned segment after the first: log N of its spacing from its neighbour,
-///   of its centroid's offset from the neighbour's line (coplanarity) and of the angle
-///   between the two lines (parallelism), against a clutter segment placed uniformly
-///   over the ROI's lateral and depth spans and directions
+/// + for each assigned segment after the first: log N of its spacing from its
+///   neighbour, against a clutter segment placed uniformly over the ROI's lateral and
+///   depth spans and directions; and for all assigned segments jointly, the log-density
+///   of their lines' offsets and directions about one common front line (coplanarity
+///   and parallelism: the others given the first, each line's variance plus half the
+///   systematic terms)
 /// + for each edge the fit used: log N(r; sqrt(edge sigma^2 + edge_systematic_px^2))
 ///   against lying anywhere in its gate
 /// + log_hidden per block left unassigned although it would be in the image, or
-///   log_occluded when a nearer surface covers most of its columns
+///   log_occluded when a nearer surface covers most of its columns, or, when likelier,
+///   log_occluder_prior with an unassigned block-sized segment over its columns scored as
+///   the occluder (at its face or up to occluder_depth_span_m in front, parallel to it)
+///   instead of as clutter
 /// + log_missed_bevel per block side whose only edge is the flat face's end
 /// + log_missing_edge per assigned block side without an image edge.
 /// The first assigned segment's place is the pose itself: the estimator scores it
@@ -110,6 +115,13 @@ struct PerceptionOptions {
   double gate_sigmas{4.0};
   double log_hidden{-4.6};        ///< log P(a block in view is not seen, nothing in front of it)
   double log_occluded{-0.5};      ///< log P(a block in view is not seen behind a nearer surface)
+  /// How far in front of the pallet's front an occluder's face (a hanging load, an
+  /// object) may stand; its depth is taken as uniform over this span.
+  double occluder_depth_span_m{0.10};
+  /// log P(a block in view is hidden behind a block-sized surface standing within
+  /// occluder_depth_span_m in front of it) (log_occluded is for the surfaces that
+  /// the block's own face cannot explain).
+  double log_occluder_prior{-4.6};
   double log_missed_bevel{-0.7};  ///< log P(a bevel's outer edge is not found) (a dark bevel often is not)
   /// A block side with one image edge: fit it as either end of the bevel
   /// (EdgeKind::kEitherEnd) instead of choosing one reading per hypothesis.
