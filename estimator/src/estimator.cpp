@@ -1,6 +1,5 @@
 #include "palletdock/estimator/estimator.h"
 
-
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
