@@ -23,6 +23,7 @@ struct Options {
   int frames{3};
   std::string truth{"uniform"};
   std::string json_out{};
+  int worst{10};
 };
 
 int Run(const Options& o) {
@@ -33,6 +34,7 @@ int Run(const Options& o) {
   co.steps = o.steps;
   co.frames_per_step = o.frames;
   co.frame_period_s = 1.0 / sc.camera.fps;
+  co.worst = o.worst;
   co.truth = o.truth == "prior" ? estimator::ConsistencyOptions::Truth::kGaussianPrior
                                 : estimator::ConsistencyOptions::Truth::kUniform;
   const estimator::EstimatorOptions eo;
@@ -65,6 +67,17 @@ int Run(const Options& o) {
               r.nees_mean, r.nees_mixture_mean, r.nees_true_association_mean, r.nees_band[0], r.nees_band[1], r.fraction_in_band,
               r.true_association_top_rate, static_cast<int>(std::lround(r.true_association_top_rate * r.trials)),
               r.trials, 1e3 * r.rms.x(), 1e3 * r.rms.y(), 1e3 * r.rms.z(), r.lost_trials, r.reinitialisations);
+  if (!r.worst.empty()) {
+    std::printf("\nthe %zu largest NEES (trial seed, stop): error and reported std of the top component\n",
+                r.worst.size());
+    std::printf("%6s %4s %6s %9s | %8s %8s %9s | %7s %7s %8s | %s\n", "seed", "stop", "dist m", "NEES", "e x mm",
+                "e y mm", "e th mrad", "sd x mm", "sd y mm", "sd th mrad", "top history (true?)");
+    for (const estimator::WorstStop& w : r.worst)
+      std::printf("%6llu %4d %6.2f %9.2f | %8.2f %8.2f %9.2f | %7.2f %7.2f %8.2f | %s (%s)\n",
+                  static_cast<unsigned long long>(w.seed), w.step, w.distance_m, w.nees, 1e3 * w.error.x(),
+                  1e3 * w.error.y(), 1e3 * w.error.z(), 1e3 * w.std.x(), 1e3 * w.std.y(), 1e3 * w.std.z(),
+                  w.label.c_str(), w.true_association ? "true" : "not true");
+  }
   std::printf("frames: %d, with a pose %d, a true association offered %d (ranked first %d; with every block in\n"
               "  view assigned %d); refused moves %d; %.0f s\n",
               c.frames, c.with_pose, c.true_offered, c.true_best, c.complete_offered, motion.refused(), wall);
@@ -98,6 +111,9 @@ const CommandRegistration kRegistration("consistency", [](CLI::App& app, int* ex
       ->capture_default_str()
       ->check(CLI::IsMember({"uniform", "prior"}));
   cmd->add_option("--json", opts->json_out, "write the report as JSON");
+  cmd->add_option("--worst", opts->worst, "list the N stops with the largest NEES")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->callback([opts, exit_code] { *exit_code = Run(*opts); });
 });
 

@@ -207,6 +207,7 @@ void ConsistencyOptions::Validate() const {
     fail("frame_period_s", "must be finite and >= 0 (" + FormatNumber(frame_period_s) + ")");
   if (!(band_probability > 0.0 && band_probability < 1.0))
     fail("band_probability", "must be in (0, 1) (" + FormatNumber(band_probability) + ")");
+  if (worst < 0) fail("worst", "must be >= 0 (" + std::to_string(worst) + ")");
 }
 
 SourcedMotion ModelMotionSource::Move(const Pose2& true_X_VP, const Control& u_cmd, std::mt19937_64& rng) {
@@ -265,6 +266,13 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
   ConsistencyReport report;
   report.trials = options.trials;
   int true_top_end = 0;
+  std::vector<WorstStop> worst;
+  const auto keep_worst = [&] {
+    const std::size_t n_keep = std::min(worst.size(), static_cast<std::size_t>(options.worst));
+    std::partial_sort(worst.begin(), worst.begin() + static_cast<std::ptrdiff_t>(n_keep), worst.end(),
+                      [](const WorstStop& a, const WorstStop& b) { return a.nees > b.nees; });
+    worst.resize(n_keep);
+  };
 
   for (int t = 0; t < options.trials; ++t) {
     std::mt19937_64 rng(options.seed + static_cast<std::uint64_t>(t));
@@ -330,6 +338,9 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
       distance[k] += truth.head<2>().norm();
       const bool true_top = IsTrueHistory(best.label, true_history);
       top[k] += true_top ? 1.0 : 0.0;
+      worst.push_back({t, options.seed + static_cast<std::uint64_t>(t), k, truth.head<2>().norm(), nees, e,
+                       best.gaussian.covariance.diagonal().cwiseSqrt(), best.label, true_top});
+      if (worst.size() > 2 * static_cast<std::size_t>(options.worst) + 64) keep_worst();
       if (true_top) {
         nees_true[k] += nees;
         ++n_true[k];
@@ -374,6 +385,8 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
   report.fraction_in_band = static_cast<double>(in_band) / K;
   report.true_association_top_rate = true_top_end / n;
   report.rms = (total_sq / (n * K)).cwiseSqrt();
+  keep_worst();
+  report.worst = std::move(worst);
   return report;
 }
 
@@ -404,6 +417,17 @@ std::string ConsistencyReportToJson(const ConsistencyReport& r) {
                           {"nees_axes", vec(s.nees_axes)},
                           {"nees_top_true_association", s.nees_top_true_association},
                           {"true_association_samples", s.true_association_samples}});
+  j["worst"] = nlohmann::json::array();
+  for (const WorstStop& w : r.worst)
+    j["worst"].push_back({{"trial", w.trial},
+                          {"seed", w.seed},
+                          {"step", w.step},
+                          {"distance_m", w.distance_m},
+                          {"nees", w.nees},
+                          {"error", vec(w.error)},
+                          {"std", vec(w.std)},
+                          {"label", w.label},
+                          {"true_association", w.true_association}});
   return j.dump(2);
 }
 

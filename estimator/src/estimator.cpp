@@ -63,6 +63,16 @@ void ValidateObservation(const Observation& o, double belief_time_s) {
       throw ValidationError(f + ".calibration_sensitivity", "has a non-finite value");
     if (h.size_sensitivity && !h.size_sensitivity->allFinite())
       throw ValidationError(f + ".size_sensitivity", "has a non-finite value");
+    if (h.posture_covariance) ValidateCovariance(*h.posture_covariance, f + ".posture_covariance", /*semidefinite_ok=*/true);
+    // A history is its hypotheses' labels joined by '|' (ChildLabel): a label holding
+    // '|', or two hypotheses of one frame with one label, would make two histories one.
+    if (h.label.find('|') != std::string::npos)
+      throw ValidationError(f + ".label", "'" + h.label + "' holds '|', the history separator");
+    const std::string child = ChildLabel("", h.label, j);
+    for (std::size_t i = 0; i < j; ++i)
+      if (ChildLabel("", o.hypotheses[i].label, i) == child)
+        throw ValidationError(f + ".label", "'" + child + "' is also hypotheses[" + std::to_string(i) +
+                                                "]'s: every hypothesis of a frame needs its own label");
   }
 }
 
@@ -171,7 +181,10 @@ Eigen::Matrix3d SqrtPsd(const Eigen::Matrix3d& a, bool inverse) {
 const Eigen::Matrix3d& Estimator::PostureB(const Observation& o, State* s) const {
   if (!s->posture_b) {
     s->posture_b = Eigen::Matrix3d::Zero();
-    if (model_ != nullptr && !o.hypotheses.empty()) {
+    if (!o.hypotheses.empty() && o.hypotheses.front().posture_covariance) {
+      // The producer's own split (perception's: its edges' common part).
+      s->posture_b = *o.hypotheses.front().posture_covariance;
+    } else if (model_ != nullptr && !o.hypotheses.empty()) {
       // The model's split of its own one-frame covariance R_m into the common part B_m,
       // carried onto the hypothesis's R in whitened coordinates:
       // B = R^1/2 M R^1/2, M = R_m^-1/2 B_m R_m^-1/2 (eigenvalues in [0, edge_pose_share]),

@@ -177,14 +177,19 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   problem.AddParameterBlock(pose, 3);
   // Each edge whitened by the edge std at its block's optical depth (SensorNoise::EdgeSigmaPx).
   // kEitherEnd adds half the columns between the bevel's two ends at the initial pose.
-  auto inv_edge_of = [&](const EdgeFeature& e) {
+  // An edge's column std: its noise, and for an either-end edge half the spread between
+  // the two ends it may be.
+  auto edge_sigma_of = [&](const EdgeFeature& e) -> std::pair<double, double> {
     const Block& b = pallet.front_blocks[e.block];
-    if (e.sigma_px > 0.0) return 1.0 / e.sigma_px;
+    if (e.sigma_px > 0.0) return {e.sigma_px, 0.0};
     const double sigma = noise.EdgeSigmaPx(camera.OpticalDepth(initial.TransformPoint({0.0, b.center_y_m})));
-    if (e.kind != EdgeKind::kEitherEnd) return 1.0 / sigma;
+    if (e.kind != EdgeKind::kEitherEnd) return {sigma, 0.0};
     const auto u_out = camera.Project(initial.TransformPoint(EdgePoint_P(b, b.width_m, b.bevel_m, e.side, EdgeKind::kBevelOuter)));
     const auto u_flat = camera.Project(initial.TransformPoint(EdgePoint_P(b, b.width_m, b.bevel_m, e.side, EdgeKind::kFlatEnd)));
-    const double half = u_out && u_flat ? 0.5 * std::abs(u_out->x() - u_flat->x()) : 0.0;
+    return {sigma, u_out && u_flat ? 0.5 * std::abs(u_out->x() - u_flat->x()) : 0.0};
+  };
+  auto inv_edge_of = [&](const EdgeFeature& e) {
+    const auto [sigma, half] = edge_sigma_of(e);
     return 1.0 / std::hypot(sigma, half);
   };
   // Each sample whitened by the row std at its own optical depth (SensorNoise::RowSigmaPx).
@@ -360,6 +365,28 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
         out.calibration_sensitivity.col(k) = dp.head<3>();
       }
       out.has_calibration_sensitivity = finite;
+      // The posture's common part: each edge row's whitened residual has variance 1, of
+      // which (share sigma^2 + half^2) / (sigma^2 + half^2) stays from frame to frame;
+      // its image in the parameters is N^-1 J_e^T W_e D W_e J_e N^-1.
+      {
+        const Eigen::Index first = static_cast<Eigen::Index>(samples.size());
+        Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
+        for (std::size_t k = 0; k < edges.size(); ++k) {
+          const auto [sigma, half] = edge_sigma_of(edges[k]);
+          const double share =
+              (noise.edge_pose_share * sigma * sigma + half * half) / (sigma * sigma + half * half);
+          const Eigen::Index row = first + static_cast<Eigen::Index>(k);
+          const Eigen::VectorXd g = w(row) * J.row(row).transpose();
+          A += share * g * g.transpose();
+        }
+        const Eigen::MatrixXd N_inv = normal.solve(Eigen::MatrixXd::Identity(n, n));
+        const Eigen::Matrix3d B = (N_inv * A * N_inv).topLeftCorner<3, 3>();
+        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(0.5 * (B + B.transpose()));
+        out.posture_covariance = es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).asDiagonal() * es.eigenvectors().transpose();
+        out.posture_covariance = 0.5 * (out.posture_covariance + out.posture_covariance.transpose()).eval();
+        out.has_posture_covariance = out.posture_covariance.allFinite();
+        if (!out.has_posture_covariance) out.posture_covariance.setZero();
+      }
       if (!finite) out.calibration_sensitivity.setZero();
       // d(pose)/d(true size): features drawn with a size off nominal by delta are the
       // fit's residuals moved by -J_s delta on the data rows (the priors stay at

@@ -23,7 +23,9 @@ std::string Fmt(double v, int digits = 3) {
 
 std::string BlockName(int j, int n) {
   if (n == 3) return j == 0 ? "R" : (j == 1 ? "M" : "L");
-  return "B" + std::to_string(j);
+  std::string name(1, 'B');
+  name.append(std::to_string(j));
+  return name;
 }
 
 }  // namespace
@@ -962,11 +964,34 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       tried[best_k] = true;
     }
     std::sort(fitted.begin(), fitted.end(), [](const Candidate& a, const Candidate& b) { return a.rank > b.rank; });
-    // The same reading reached along two paths is one hypothesis.
-    fitted.erase(
-        std::unique(fitted.begin(), fitted.end(),
-                    [](const Candidate& a, const Candidate& b) { return a.hypothesis.label == b.hypothesis.label; }),
-        fitted.end());
+    // The same reading (assignment and edge reading) reached along two paths is one
+    // hypothesis: the better ranked one is kept.
+    std::vector<Candidate> unique;
+    for (Candidate& c : fitted)
+      if (std::none_of(unique.begin(), unique.end(), [&](const Candidate& u) {
+            return u.hypothesis.label == c.hypothesis.label &&
+                   u.hypothesis.segment_of_block == c.hypothesis.segment_of_block;
+          }))
+        unique.push_back(std::move(c));
+    fitted = std::move(unique);
+  }
+  // Two assignments that take different segments for the blocks can read alike ("L-M-R"
+  // twice): their labels then name the segments, so that every hypothesis of a frame
+  // has its own label (the estimator's histories are built from them).
+  {
+    std::vector<std::string> plain;
+    for (const Candidate& c : fitted) plain.push_back(c.hypothesis.label);
+    for (std::size_t i = 0; i < fitted.size(); ++i) {
+      if (std::count(plain.begin(), plain.end(), plain[i]) < 2) continue;
+      std::string segs;
+      for (int j = n_blocks - 1; j >= 0; --j) {
+        const int k = fitted[i].hypothesis.segment_of_block[static_cast<std::size_t>(j)];
+        if (!segs.empty()) segs.push_back(',');
+        segs.append(k >= 0 ? std::to_string(k) : std::string("_"));
+      }
+      std::string& l = fitted[i].hypothesis.label;
+      l.append(" (segments ").append(segs).append(")");
+    }
   }
 
   for (Candidate& c : fitted) {
@@ -974,6 +999,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     c.hypothesis.covariance = c.fit.covariance;
     if (c.fit.has_calibration_sensitivity) c.hypothesis.calibration_sensitivity = c.fit.calibration_sensitivity;
     if (c.fit.has_size_sensitivity) c.hypothesis.size_sensitivity = c.fit.size_sensitivity;
+    if (c.fit.has_posture_covariance) c.hypothesis.posture_covariance = c.fit.posture_covariance;
     obs.hypotheses.push_back(c.hypothesis);
     det.fits.push_back(c.fit);
     det.edges.push_back(c.edges);

@@ -165,6 +165,11 @@ void ValidateObservation(const v1::Observation& m, const ValidationContext& c, c
                             "has " + std::to_string(h.size_sensitivity_size()) + " values; expected 27 or none");
     for (int j = 0; j < h.size_sensitivity_size(); ++j)
       CheckFinite(h.size_sensitivity(j), Idx(hf + ".size_sensitivity", j));
+    if (h.posture_covariance_size() != 0) {
+      CheckCovarianceSize(h.posture_covariance(), hf + ".posture_covariance");
+      ValidateCovariance(MatrixFromRowMajor(h.posture_covariance()), hf + ".posture_covariance",
+                         /*semidefinite_ok=*/true);
+    }
   }
   CheckTime(m.time_s(), c, f + ".time_s");
   CheckNonNegative(m.processing_time_s(), f + ".processing_time_s");
@@ -405,6 +410,7 @@ v1::Observation ToProto(const Observation& o) {
     if (h.size_sensitivity)
       for (int r = 0; r < 3; ++r)
         for (int k = 0; k < kSizeParameters; ++k) mh->add_size_sensitivity((*h.size_sensitivity)(r, k));
+    if (h.posture_covariance) MatrixToRowMajor(*h.posture_covariance, mh->mutable_posture_covariance());
   }
   m.set_sequence(o.sequence);
   m.set_time_s(o.time_s);
@@ -435,6 +441,7 @@ Observation FromProto(const v1::Observation& m) {
         for (int k = 0; k < kSizeParameters; ++k) sens(r, k) = mh.size_sensitivity(kSizeParameters * r + k);
       h.size_sensitivity = sens;
     }
+    if (mh.posture_covariance_size() == 9) h.posture_covariance = MatrixFromRowMajor(mh.posture_covariance());
     o.hypotheses.push_back(std::move(h));
   }
   o.sequence = m.sequence();

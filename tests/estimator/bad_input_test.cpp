@@ -98,6 +98,32 @@ TEST_F(BadInput, NaNPoseIsRejected) {
   ExpectRejected([&] { est_.Update(o); }, "observation.hypotheses[1].X_VP.y: not finite (nan)");
 }
 
+TEST_F(BadInput, TwoHypothesesWithOneLabelOrALabelWithTheSeparatorAreRejected) {
+  // Histories are labels joined by '|': two children of one parent with one label would
+  // be one history.
+  Observation o = Good(3.0);
+  o.hypotheses.push_back(o.hypotheses[0]);
+  o.hypotheses[1].X_VP.y = 0.36;
+  ExpectRejected([&] { est_.Update(o); },
+                 "observation.hypotheses[1].label: 'R-M-L' is also hypotheses[0]'s: every hypothesis of a frame "
+                 "needs its own label");
+  o.hypotheses[1].label = "R|M";
+  ExpectRejected([&] { est_.Update(o); }, "observation.hypotheses[1].label: 'R|M' holds '|', the history separator");
+  // Unlabelled hypotheses are told apart by their index.
+  o.hypotheses[0].label.clear();
+  o.hypotheses[1].label.clear();
+  Estimator copy(est_);
+  EXPECT_NO_THROW(copy.Update(o));
+}
+
+TEST_F(BadInput, PostureCovarianceThatIsNotPositiveSemiDefiniteIsRejected) {
+  Observation o = Good(3.0);
+  o.hypotheses[0].posture_covariance = Eigen::Vector3d(1e-4, -1e-5, 1e-4).asDiagonal();
+  const std::string msg = ErrorOf([&] { Estimator(est_).Update(o); });
+  EXPECT_EQ(msg.rfind("observation.hypotheses[0].posture_covariance: not positive semi-definite", 0), 0u) << msg;
+  ExpectRejected([&] { est_.Update(o); }, msg);
+}
+
 TEST_F(BadInput, NaNLogLikelihoodIsRejected) {
   Observation o = Good(3.0);
   o.hypotheses[0].log_likelihood = kNaN;

@@ -387,6 +387,44 @@ TEST(Estimator, FramesAtOnePostureShareTheirCommonErrorAndAMoveEndsIt) {
   EXPECT_LT((est.belief().mixture.components[0].gaussian.covariance - after).norm(), 1e-6 * after.norm());
 }
 
+// A producer that knows its own split (perception: its edges' part of the fit's
+// covariance) gives it as the hypothesis's posture_covariance; the filter then takes
+// that instead of the model's split of its own covariance.
+TEST(Estimator, TakesThePostureCommonPartFromTheHypothesisWhenItCarriesOne) {
+  SensorNoise noise;
+  noise.calibration_error = false;
+  const MeasurementModel model(CameraParams{}, PalletDescription{}, noise);
+  const Pose2 X{3.5, 0.05, 0.2};
+  const MeasurementPrediction m = model.Predict(X, 16);
+  ASSERT_TRUE(m.valid);
+  // A hypothesis covariance unlike the model's, with a common part of its own.
+  const Eigen::Matrix3d R = Eigen::Matrix3d(Eigen::Vector3d(2e-7, 1e-6, 9e-6).asDiagonal());
+  Eigen::Matrix3d B = 0.3 * R;
+  B(1, 1) = 0.9 * R(1, 1);
+  B(1, 2) = B(2, 1) = 0.5 * std::sqrt(B(1, 1) * B(2, 2));
+  const Gaussian3 prior{X.Vector(), Eigen::Vector3d(1e-4, 1e-4, 1e-3).asDiagonal()};
+  auto run = [&](bool carry) {
+    Estimator est(EstimatorOptions{}, prior, &model);
+    Observation o;
+    o.status = ObservationStatus::kOk;
+    o.hypotheses = {{X, R, 0.0, "R-M-L", {}}};
+    if (carry) o.hypotheses[0].posture_covariance = B;
+    for (int f = 0; f < 3; ++f) {
+      o.time_s = 0.1 * f;
+      est.Update(o);
+    }
+    return Eigen::Matrix3d(est.belief().mixture.components[0].gaussian.covariance);
+  };
+  const Eigen::Matrix3d expected = (prior.covariance.inverse() + ((R - B) / 3 + B).inverse()).inverse();
+  // The filter considers b without estimating it (Schmidt): at least the batch
+  // posterior, and here within 1 % of it.
+  const Eigen::Matrix3d got = run(true);
+  EXPECT_LT((got - expected).norm(), 1e-2 * expected.norm()) << got << "\n" << expected;
+  EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(got - expected).eigenvalues()(0), -1e-12 * expected.norm());
+  // Without it the model's split is carried onto R: a different posterior.
+  EXPECT_GT((run(false) - expected).norm(), 0.1 * expected.norm()) << run(false);
+}
+
 // The calibration is the same for every frame at a posture, but perception's reported
 // sensitivity differs a little from frame to frame and between assignments (the fitted
 // pose, the blocks used). Given as exact, those differences let the filter read the

@@ -291,6 +291,61 @@ TEST(FrontFit, EitherEndEdgesKeepTheFitConsistent) {
   EXPECT_GT(nees_outer, 5.0) << "(3 + 16 of the mean's stds)";
 }
 
+// Frames taken at one posture share most of their edges' error (SensorNoise::
+// edge_pose_share: the edge against the pixel grid does not move), so averaging K frames
+// leaves posture_covariance + (covariance - posture_covariance) / K. Over M postures of
+// K frames each, with each edge's error drawn as a common part (share sigma^2) and a
+// fresh one, the std of the K-frame mean must match that on every axis; the sample std
+// of M draws has relative std 1/sqrt(2M) (4.1 % for M = 300), the tolerance is 4 of them.
+TEST(FrontFit, PostureCovarianceIsThePartThatFramesAtOnePostureDoNotAverageAway) {
+  const MeasurementModel m = Model();
+  const Pose2 truth{3.5, 0.05, 0.2};
+  const FrameView view = m.View(truth);
+  ASSERT_TRUE(view.all_blocks_visible) << view.reason;
+  const double share = m.noise().edge_pose_share;
+  ASSERT_GT(share, 0.5);
+  const int postures = 300, frames = 3;
+  std::mt19937_64 rng(23);
+  std::normal_distribution<double> unit(0.0, 1.0);
+  Eigen::Matrix3d sum2 = Eigen::Matrix3d::Zero(), R = Eigen::Matrix3d::Zero(), B = Eigen::Matrix3d::Zero();
+  for (int p = 0; p < postures; ++p) {
+    std::vector<double> common;
+    for (const BlockView& bv : view.blocks)
+      for (int k = 0; k < 2; ++k)
+        common.push_back(std::sqrt(share) * m.noise().EdgeSigmaPx(m.camera().OpticalDepth(bv.edge_V[k])) * unit(rng));
+    Eigen::Vector3d mean_error = Eigen::Vector3d::Zero();
+    for (int f = 0; f < frames; ++f) {
+      std::vector<StripeSample> s;
+      std::vector<EdgeFeature> e;
+      for (const BlockView& bv : view.blocks) {
+        for (std::size_t j = 0; j < bv.columns.size(); ++j)
+          s.push_back({bv.columns[j], bv.rows[j] + m.noise().RowSigmaPx(m.camera().OpticalDepth(bv.points_V[j])) * unit(rng),
+                       bv.block});
+        for (int k = 0; k < 2; ++k) {
+          const double fresh = std::sqrt(1.0 - share) * m.noise().EdgeSigmaPx(m.camera().OpticalDepth(bv.edge_V[k]));
+          e.push_back({bv.edge_uv[k].x() + common[e.size()] + fresh * unit(rng), bv.block, k, EdgeKind::kOuterCorner});
+        }
+      }
+      const FrontFitResult r = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, truth);
+      ASSERT_EQ(r.status, FrontFitStatus::kOk) << r.message;
+      ASSERT_TRUE(r.has_posture_covariance);
+      mean_error += Eigen::Vector3d(r.X_VP.x - truth.x, r.X_VP.y - truth.y, WrapAngle(r.X_VP.theta - truth.theta)) / frames;
+      R += r.covariance / (postures * frames);
+      B += r.posture_covariance / (postures * frames);
+    }
+    sum2 += mean_error * mean_error.transpose() / postures;
+  }
+  // The common part is a part: covariance - posture_covariance stays positive semi-definite.
+  EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(R - B).eigenvalues()(0), -1e-12 * R.norm());
+  const Eigen::Matrix3d predicted = B + (R - B) / frames, naive = R / frames;
+  const double tol = 4.0 / std::sqrt(2.0 * postures);
+  for (int k = 0; k < 3; ++k)
+    EXPECT_NEAR(std::sqrt(sum2(k, k) / predicted(k, k)), 1.0, tol) << "axis " << k;
+  // The cross range comes from the edges: averaged as if independent, its std would be
+  // well below what the frames give.
+  EXPECT_LT(std::sqrt(naive(1, 1) / sum2(1, 1)), 1.0 - tol);
+}
+
 TEST(FrontFit, ReportsUnobservableWhenOneBlockFaceHasNoEdges) {
   const MeasurementModel m = Model();
   const Pose2 truth{2.0, 0.0, 0.0};

@@ -217,6 +217,39 @@ TEST(RenderedFrames, WornPalletSeenSquarelyIsMeasuredByItsStripeEnds) {
   }
 }
 
+// At 4 m the stripe breaks into many segments, and two assignments often read alike
+// (a shift by one block leaves "L-M-_" twice). The estimator builds its histories from
+// the labels, so every hypothesis of a frame has its own: such labels name the segments.
+TEST(RenderedFrames, EveryHypothesisOfAFrameHasItsOwnLabel) {
+  Rig rig(Default());
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int frames_with_alike = 0;
+  for (int i = 0; i < 20; ++i) {
+    const Pose2 truth{4.0 + 0.1 * u(rng), 0.1 * u(rng), 0.3 * u(rng)};
+    const Observation o = rig.perception.Process(rig.renderer.Render(truth, 100 + i).image);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    bool alike = false;
+    for (std::size_t a = 0; a < o.hypotheses.size(); ++a) {
+      const PoseHypothesis& h = o.hypotheses[a];
+      for (std::size_t b = 0; b < a; ++b) EXPECT_NE(h.label, o.hypotheses[b].label) << "frame " << i;
+      const auto at = h.label.find(" (segments ");
+      if (at == std::string::npos) continue;
+      alike = true;
+      std::string segments;  // as the label lists them: left, middle, right
+      for (int j = 2; j >= 0; --j) {
+        const int k = h.segment_of_block[static_cast<std::size_t>(j)];
+        if (j < 2) segments.push_back(',');
+        segments.append(k >= 0 ? std::to_string(k) : std::string("_"));
+      }
+      EXPECT_EQ(h.label.substr(at), " (segments " + segments + ")") << "frame " << i;
+    }
+    frames_with_alike += alike;
+  }
+  // 33 of 60 such frames had two alike assignments when this was written.
+  EXPECT_GE(frames_with_alike, 4);
+}
+
 TEST(RenderedFrames, NoPalletInViewGivesNoPose) {
   Rig rig(Default());
   const sim::RenderedFrame f = rig.renderer.Render({2.0, 3.0, 0.0}, 1);  // 3 m to the side: outside the view

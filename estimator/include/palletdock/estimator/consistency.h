@@ -154,6 +154,7 @@ struct ConsistencyOptions {
   double frame_period_s{0.1};
   double band_probability{0.95};
   std::uint64_t seed{1};
+  int worst{10};           ///< how many of the largest single NEES values to report (>= 0)
   /// @throws ValidationError naming the field.
   void Validate() const;
 };
@@ -178,6 +179,20 @@ struct StepStatistics {
   int true_association_samples{0};
 };
 
+/// One stop of one trial, kept when its NEES is among the largest: where to look when
+/// a mean NEES is out of its band (a few trials can carry most of it).
+struct WorstStop {
+  int trial{0};
+  std::uint64_t seed{0};    ///< the trial's seed (options.seed + trial)
+  int step{0};
+  double distance_m{0.0};   ///< true distance to the pallet
+  double nees{0.0};         ///< of the top component
+  Eigen::Vector3d error{Eigen::Vector3d::Zero()};  ///< truth - top mean (m, m, rad)
+  Eigen::Vector3d std{Eigen::Vector3d::Zero()};    ///< sqrt of the top component's P_ii
+  std::string label{};      ///< the top component's association history
+  bool true_association{false};
+};
+
 struct ConsistencyReport {
   std::vector<StepStatistics> steps{};
   int trials{0};
@@ -194,6 +209,8 @@ struct ConsistencyReport {
   int reinitialisations{0};                ///< frames gated out again that restarted the track
   /// Mean over steps of StepStatistics::nees_top_true_association (steps with samples).
   double nees_true_association_mean{0.0};
+  /// The options.worst largest NEES values over all stops and trials, largest first.
+  std::vector<WorstStop> worst{};
 };
 
 /// Runs options.trials seeded trials (trial t uses mt19937_64(seed + t)): the

@@ -46,6 +46,11 @@ struct PoseHypothesis {
   /// part S Sigma S^T of `covariance` that every frame of this pallet shares (the
   /// estimator considers it). Absent when the producer did not compute it.
   std::optional<Eigen::Matrix<double, 3, 9>> size_sensitivity{};
+  /// The part of `covariance` that every frame taken at this posture shares (the image
+  /// features' errors that do not change while the vehicle stands still): frames at one
+  /// posture do not average it down. Absent when the producer did not compute it (the
+  /// estimator then splits `covariance` as the measurement model does).
+  std::optional<Eigen::Matrix3d> posture_covariance{};
 };
 
 /// The block sizes of PoseHypothesis::size_sensitivity: 3 widths, then 6 bevels.

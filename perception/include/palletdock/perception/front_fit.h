@@ -87,6 +87,13 @@ struct FrontFitResult {
   /// prior, or no edge read on them). Computed when a size prior is set.
   Eigen::Matrix<double, 3, 9> size_sensitivity{Eigen::Matrix<double, 3, 9>::Zero()};
   bool has_size_sensitivity{false};
+  /// The part of `covariance` that every frame taken at this posture shares: the edges'
+  /// (and stripe ends') noise part, of which SensorNoise::edge_pose_share stays while the
+  /// vehicle stands (the edge's sub-pixel position against the pixel grid), and all of an
+  /// either-end edge's spread between its two ends (the same end in every frame).
+  /// Computed with the sensitivities.
+  Eigen::Matrix3d posture_covariance{Eigen::Matrix3d::Zero()};
+  bool has_posture_covariance{false};
   std::vector<double> block_widths_m{};                 ///< fitted (or given) widths
   /// Fitted (or nominal) bevels, [block][side], side 0 right, 1 left.
   std::vector<std::array<double, 2>> block_bevels_m{};
