@@ -715,6 +715,19 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   // Each assigned block side: the detected edge nearest to the predicted column of its
   // bevel's outer end, and the one nearest to the flat face's end, within `gate` px (an
   // image edge serves one of them, the nearer).
+  // The column of block j's side face's far end, (block depth, c -+ w/2), where that
+  // face is in view (the camera beyond its plane): there the face meets what lies
+  // behind, an image edge a bevel or so outside the bevel's outer end. NaN when hidden.
+  auto side_back_u = [&](const Pose2& X, int j, int side, const FrontFitResult* sizes) {
+    const Block& b = pallet_.front_blocks[j];
+    const double sign = side == 0 ? -1.0 : 1.0;
+    const bool sized = sizes != nullptr && sizes->block_widths_m.size() == static_cast<std::size_t>(n_blocks);
+    const double y_side = b.center_y_m + sign * 0.5 * (sized ? sizes->block_widths_m[j] : b.width_m);
+    const Eigen::Vector2d cam_P = Inverse(X).TransformPoint({camera_.params().mount_x_m, camera_.params().mount_y_m});
+    if (!(sign * (cam_P.y() - y_side) > 0.0)) return nan;
+    const auto uv = camera_.Project(X.TransformPoint({pallet_.block_depth_m, y_side}));
+    return uv ? uv->x() : nan;
+  };
   auto associate_edges = [&](const std::vector<int>& seg_of_block, const Pose2& X, const FrontFitResult* sizes,
                              double gate) {
     std::vector<EdgeFeature> out;
@@ -735,11 +748,14 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const double v_stripe = PredictedStripeRow(camera_, pallet_, X, j, 0.5 * (u_lo + u_hi));
         const std::vector<ImageEdge> found =
             FindEdges(bgr, u_lo, u_hi, std::isfinite(v_stripe) ? v_stripe : uv_c->y(), xc, options_, cp);
+        // An edge nearer to the side face's far end than to both bevel ends is that one.
+        const double pred_back = side_back_u(X, j, side, sizes);
         int pick[2] = {-1, -1};
         double dist[2] = {gate, gate};
         for (int e = 0; e < static_cast<int>(found.size()); ++e) {
           const double u = found[e].u_px;
           const double d0 = std::abs(u - pred[0]), d1 = std::abs(u - pred[1]);
+          if (std::abs(u - pred_back) < std::min(d0, d1)) continue;
           const int k = d0 <= d1 ? 0 : 1;
           const double dk = k == 0 ? d0 : d1;
           if (dk < dist[k]) dist[k] = dk, pick[k] = e;
@@ -877,10 +893,15 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         double score = 0.0;
         for (std::size_t q = 0; q < sides.size(); ++q) {
           const auto [j, side] = sides[q];
-          for (EdgeKind kind : {EdgeKind::kBevelOuter, EdgeKind::kFlatEnd}) {
-            const double pu = edge_u_pred(X, {0.0, j, side, kind}, nullptr, kind);
+          // The side face's far end where it is in view: else its edge, a bevel outside
+          // the outer end, and the outer end's edge read as the bevel's two ends pull
+          // the start a bevel outward.
+          const double back = side_back_u(X, j, side, nullptr);
+          const double pred[3] = {edge_u_pred(X, {0.0, j, side, EdgeKind::kBevelOuter}, nullptr, EdgeKind::kBevelOuter),
+                                  edge_u_pred(X, {0.0, j, side, EdgeKind::kFlatEnd}, nullptr, EdgeKind::kFlatEnd), back};
+          for (int k = 0; k < (std::isnan(back) ? 2 : 3); ++k) {
             double best = gate2;
-            for (const ImageEdge& e : found[q]) best = std::min(best, (e.u_px - pu) * (e.u_px - pu));
+            for (const ImageEdge& e : found[q]) best = std::min(best, (e.u_px - pred[k]) * (e.u_px - pred[k]));
             score += best;
           }
         }

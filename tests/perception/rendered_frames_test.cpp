@@ -4,6 +4,7 @@
 
 #include <Eigen/LU>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
 #include <random>
@@ -248,6 +249,50 @@ TEST(RenderedFrames, EveryHypothesisOfAFrameHasItsOwnLabel) {
   }
   // 33 of 60 such frames had two alike assignments when this was written.
   EXPECT_GE(frames_with_alike, 4);
+}
+
+// A block's side face in view ends, a block depth behind, in an image edge a few pixels
+// outside the bevel's outer end (5 px at 3.4 m on the outer blocks' inner faces). With
+// a calibration error the range's scale is off, no rigid pose meets every edge, and the
+// start's lateral search took that far end and the outer end for the bevel's two ends, a
+// bevel outward (y 5 mm off at 0.35 mm std). Perception predicts the far end where the
+// face is in view and sets its edge aside. 40 frames at 3.36 m, nearly square, with a
+// tilt error of 2.68 sigma (a trial of the consistency check): the far end was read as a
+// bevel end in 16 before, 5 now (0 and 1 at 2 sigma).
+TEST(RenderedFrames, SideFacesFarEndIsNotTakenForTheBevel) {
+  Scenario sc = Default();
+  sim::TrueCamera camera;
+  camera.params = sc.camera;
+  camera.tilt_error_rad = 2.68 * sc.sensor_noise.tilt_sigma_rad;
+  camera.params.tilt_rad += camera.tilt_error_rad;
+  const Perception perception(sc.camera, sc.pallet, sc.sensor_noise);
+  int misread = 0, frames = 0;
+  for (int seed = 1; seed <= 40; ++seed) {
+    const sim::Scene scene(sc, static_cast<std::uint64_t>(seed));
+    const sim::Renderer renderer(scene, camera, sc.render);
+    const Pose2 truth{3.36, -0.025 + 0.002 * (seed % 5), (-0.35 + 0.1 * (seed % 7)) * kDeg};
+    PerceptionDetails d;
+    const Observation o = perception.Process(renderer.Render(truth, 100 + seed).image, std::nullopt, &d);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    ++frames;
+    bool far_end = false;
+    for (const EdgeFeature& e : d.edges[0]) {
+      if (e.sigma_px > 0.0) continue;  // a stripe end
+      const Block& b = sc.pallet.front_blocks[e.block];
+      const double y_side = b.center_y_m + (e.side == 0 ? -0.5 : 0.5) * b.width_m;
+      const double u_back = perception.camera().Project(truth.TransformPoint({sc.pallet.block_depth_m, y_side}))->x();
+      double u_bevel = std::numeric_limits<double>::infinity();
+      for (const EdgeKind kind : {EdgeKind::kBevelOuter, EdgeKind::kFlatEnd}) {
+        const double u =
+            perception.camera().Project(truth.TransformPoint(EdgePoint_P(b, b.width_m, b.bevel_m, e.side, kind)))->x();
+        u_bevel = std::min(u_bevel, std::abs(e.u_px - u));
+      }
+      far_end = far_end || (std::abs(e.u_px - u_back) < 1.0 && u_bevel > 2.0);
+    }
+    misread += far_end;
+  }
+  EXPECT_EQ(frames, 40);
+  EXPECT_LE(misread, 8);
 }
 
 TEST(RenderedFrames, NoPalletInViewGivesNoPose) {
