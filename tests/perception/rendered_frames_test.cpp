@@ -325,19 +325,20 @@ TEST(RenderedFrames, OneBlockOccludedLeavesItUnassignedAndThePoseGood) {
   EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25);
 }
 
-// A clutter scene (scenario seed 7057) whose load boxes hang below the deck in front of
+// A clutter scene (scenario seed 7124) whose load boxes hang below the deck in front of
 // the left and middle blocks, a few centimetres ahead of their faces and about as wide
-// as the middle block; of the right block 45 columns show. Scored as clutter placed
-// anywhere, the box before the middle block had only "it is the block" to explain it,
-// and that one-block hypothesis won, 59 mm deep. Scored as the occluder of the blocks it
-// covers (log_occluder_prior), the box leaves the right block's true hypothesis best.
+// as the middle block. Scored as clutter placed anywhere, the box before the middle
+// block has only "it is the block" to explain it, and that one-block hypothesis wins,
+// 62 mm deep. Scored as the occluder of the blocks it covers (log_occluder_prior), the
+// box leaves the right block's true hypothesis best. (Scene 7057, where this was found,
+// is read right without the occluder too since the side faces' far ends are set aside.)
 TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
   Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
   s.sensor_noise.calibration_error = false;
-  const sim::Scene scene(s, 7057);
-  const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 9057), s.render);
-  const Pose2 truth{2.4557072862531761, 0.081316852733975931, -14.815831900018324 * kDeg};
-  const sim::RenderedFrame f = renderer.Render(truth, 5057);
+  const sim::Scene scene(s, 7124);
+  const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 9124), s.render);
+  const Pose2 truth{2.8525582616734413, 0.079529235228335909, -13.73258994579386 * kDeg};
+  const sim::RenderedFrame f = renderer.Render(truth, 5124);
   Gaussian3 prior;
   prior.mean = truth.Vector();
   prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
