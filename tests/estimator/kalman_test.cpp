@@ -395,8 +395,6 @@ TEST(Estimator, TakesThePostureCommonPartFromTheHypothesisWhenItCarriesOne) {
   noise.calibration_error = false;
   const MeasurementModel model(CameraParams{}, PalletDescription{}, noise);
   const Pose2 X{3.5, 0.05, 0.2};
-  const MeasurementPrediction m = model.Predict(X, 16);
-  ASSERT_TRUE(m.valid);
   // A hypothesis covariance unlike the model's, with a common part of its own.
   const Eigen::Matrix3d R = Eigen::Matrix3d(Eigen::Vector3d(2e-7, 1e-6, 9e-6).asDiagonal());
   Eigen::Matrix3d B = 0.3 * R;
