@@ -18,18 +18,36 @@ int OwnSamples(const perception::Segment& s, int j, const perception::Perception
   }
   return own;
 }
+
+// Whether block j's face is in view as a block: both its outer edges inside the image,
+// and its face (flat part) showing the stripe (the laser hits it and the camera sees the
+// hit) in at least half the columns between them. A block cut by the image's side, or
+// hidden but for a sliver by a load or an object in front (of the laser's plane or of
+// the camera's view of it), is not: no reading of the stripe can find its width there, so perception cannot be
+// asked to assign it.
+bool FaceInView(int j, const sim::FrameTruth& truth) {
+  int face_columns = 0;
+  for (const sim::ColumnTruth& c : truth.columns)
+    face_columns += c.block == j && c.label == sim::SurfaceLabel::kBlockFace && c.drawn;
+  if (face_columns < 3) return false;
+  for (const sim::BlockEdgeTruth& e : truth.block_edges) {
+    if (e.block != j) continue;
+    if (!e.in_image[0] || !e.in_image[1]) return false;
+    return 2.0 * face_columns >= std::abs(e.edge_uv[0].x() - e.edge_uv[1].x());
+  }
+  return true;
+}
 }  // namespace
 
 bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetails& d, const sim::FrameTruth& truth,
                      bool allow_missed_blocks) {
   int assigned = 0, visible = 0;
   for (int j = 0; j < static_cast<int>(h.segment_of_block.size()); ++j) {
-    int face_columns = 0;
-    for (const sim::ColumnTruth& c : truth.columns) face_columns += c.block == j && c.label == sim::SurfaceLabel::kBlockFace;
-    visible += face_columns >= 3;
+    const bool in_view = FaceInView(j, truth);
+    visible += in_view;
     const int k = h.segment_of_block[static_cast<std::size_t>(j)];
     if (k < 0) {
-      if (face_columns >= 3 && !allow_missed_blocks) return false;
+      if (in_view && !allow_missed_blocks) return false;
       continue;
     }
     ++assigned;

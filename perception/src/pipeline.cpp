@@ -233,7 +233,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   const cv::Mat filtered = RedFilter(bgr, options_.red_gain, det.roi.Rect());
 
   // 3. The stripe's line and the per-column peaks.
-  std::vector<StripeLine> lines = RadonLines(filtered, options_.radon, options_.max_lines);
+  std::vector<StripeLine> lines = RadonLines(RidgeFilter(filtered, options_.peaks.ridge_gap_px), options_.radon,
+                                             options_.max_lines);
   if (lines.empty()) {
     double max_all = 0.0;
     cv::minMaxLoc(bgr(det.roi.Rect()).reshape(1), nullptr, &max_all);
@@ -604,11 +605,14 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     for (const EdgeFeature& e : c.edges) {
       if (e.sigma_px > 0.0) continue;  // stripe ends: the segments' widths already score them
       const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, &c.fit, e.kind);
-      double sigma = edge_assoc_sigma;
-      if (e.kind == EdgeKind::kEitherEnd)  // plus half the bevel's two ends' distance
-        sigma = std::hypot(sigma, 0.5 * std::abs(edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kBevelOuter) -
-                                                 edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kFlatEnd)));
-      ll += std::isfinite(r) && std::isfinite(sigma) ? log_normal(r, sigma) + std::log(2.0 * edge_gate) : 0.0;
+      double sigma = edge_assoc_sigma, window = 2.0 * edge_gate;
+      if (e.kind == EdgeKind::kEitherEnd) {  // plus half the bevel's two ends' distance
+        const double half = 0.5 * std::abs(edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kBevelOuter) -
+                                           edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kFlatEnd));
+        sigma = std::hypot(sigma, half);
+        window += 2.0 * half;  // it was searched for about both ends
+      }
+      ll += std::isfinite(r) && std::isfinite(sigma) ? log_normal(r, sigma) + std::log(window) : 0.0;
     }
     // An assigned block's side without any image edge where the hypothesis puts one.
     for (int j = 0; j < n_blocks; ++j)

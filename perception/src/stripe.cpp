@@ -110,6 +110,30 @@ double ParabolaOffset(double a, double b, double c) {
 }
 }  // namespace
 
+cv::Mat RidgeFilter(const cv::Mat& filtered, int gap) {
+  CV_Assert(filtered.type() == CV_8U);
+  if (gap < 1) throw ValidationError("ridge_gap_px", "must be >= 1 (" + std::to_string(gap) + ")");
+  cv::Mat out = cv::Mat::zeros(filtered.size(), CV_8U);
+  const int n = filtered.rows;
+  if (n <= gap) return out;
+  // Rows with both neighbours: f - max(above, below), saturated at zero by cv::subtract.
+  if (n > 2 * gap) {
+    cv::Mat side;
+    cv::max(filtered.rowRange(0, n - 2 * gap), filtered.rowRange(2 * gap, n), side);
+    cv::Mat mid = out.rowRange(gap, n - gap);
+    cv::subtract(filtered.rowRange(gap, n - gap), side, mid);
+  }
+  // The first and last gap rows have one neighbour (or none).
+  for (int v = 0; v < n; ++v) {
+    if (v >= gap && v < n - gap) continue;
+    const int w = v - gap >= 0 ? v - gap : v + gap;
+    if (w < 0 || w >= n) continue;
+    cv::Mat o = out.row(v);
+    cv::subtract(filtered.row(v), filtered.row(w), o);
+  }
+  return out;
+}
+
 std::vector<StripeLine> RadonLines(const cv::Mat& filtered, const RadonOptions& options, int max_lines,
                                    double min_relative_score, double min_separation_px) {
   options.Validate();
@@ -355,6 +379,8 @@ void PeakOptions::Validate(const std::string& name) const {
                           "must be in [0, 1) (" + std::to_string(relative_amplitude) + ")");
   if (!std::isfinite(min_amplitude) || min_amplitude < 0.0)
     throw ValidationError(name + ".min_amplitude", "must be >= 0 (" + std::to_string(min_amplitude) + ")");
+  if (ridge_gap_px < 2 || ridge_gap_px > 12)
+    throw ValidationError(name + ".ridge_gap_px", "must be in 2..12 (" + std::to_string(ridge_gap_px) + ")");
 }
 
 std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, const std::vector<StripeLine>& lines,
@@ -368,12 +394,21 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
   constexpr int kMaxSize = 128;
   const int max_size = std::min(kMaxSize, 2 * hw + 2 * kPad + 4);
   const float k = static_cast<float>(options.red_gain);
-  // Pass 1: per column, the brightest filtered pixel near any line, and its profile.
+  const int gap = options.ridge_gap_px;
+  // Pass 1: per column, the pixel of the largest ridge height near any line, and its profile.
   struct Column {
     int u{0}, a{0}, n{0}, i0{0};
+    float ridge{0.0f};
     bool saturated{false};
     float prof[kMaxSize];
     std::uint8_t red[kMaxSize];
+  };
+  // The ridge height of profile pixel i (one side where the other leaves the profile).
+  auto ridge = [gap](const Column& col, int i) {
+    const bool up = i - gap >= 0, down = i + gap < col.n;
+    const float side = up && down ? std::max(col.prof[i - gap], col.prof[i + gap])
+                                  : (up ? col.prof[i - gap] : (down ? col.prof[i + gap] : 0.0f));
+    return col.prof[i] - side;
   };
   std::vector<Column> columns;
   columns.reserve(roi.col_max - roi.col_min + 1);
@@ -398,10 +433,13 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
         c.red[v - a] = p[2];
       }
       c.i0 = lo - a;
-      for (int i = lo - a; i <= hi - a; ++i)
-        if (c.prof[i] > c.prof[c.i0]) c.i0 = i;
-      if (c.prof[c.i0] < options.min_amplitude) continue;
-      if (!have || c.prof[c.i0] > best.prof[best.i0]) best = c;
+      c.ridge = ridge(c, c.i0);
+      for (int i = lo - a + 1; i <= hi - a; ++i) {
+        const float r = ridge(c, i);
+        if (r > c.ridge) c.i0 = i, c.ridge = r;
+      }
+      if (c.ridge < options.min_amplitude) continue;
+      if (!have || c.ridge > best.ridge) best = c;
       have = true;
     }
     if (!have) continue;
@@ -458,7 +496,7 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
       off = PeakOffset(col.prof, col.n, col.i0, options.estimator);
     }
     if (!std::isfinite(off)) continue;
-    peaks.push_back({static_cast<double>(col.u), col.a + col.i0 + off, col.prof[col.i0], col.saturated});
+    peaks.push_back({static_cast<double>(col.u), col.a + col.i0 + off, col.ridge, col.saturated});
   }
   // Drop the columns whose peak is weak against the stripe's typical one (noise where
   // the laser hits nothing).

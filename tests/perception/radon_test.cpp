@@ -75,5 +75,46 @@ TEST(Radon, RejectsAnEmptyAngleBand) {
   }
 }
 
+// The ridge heights keep a thin line's height and remove a flat surface and a step.
+TEST(RidgeFilter, KeepsAThinLineAndRemovesFlatRedAndSteps) {
+  const int gap = 8;
+  cv::Mat img(120, 60, CV_8U, cv::Scalar(0));
+  img.rowRange(0, 50).setTo(105);        // a lit red face above ...
+  img.rowRange(50, 120).setTo(40);       // ... a dimmer floor: a step at row 50
+  img.row(80) = cv::Scalar(70);          // the stripe, 3 px wide, on the floor, dimmer than the face
+  img.row(79) = cv::Scalar(55);
+  img.row(81) = cv::Scalar(55);
+  const cv::Mat r = RidgeFilter(img, gap);
+  ASSERT_EQ(r.size(), img.size());
+  for (int u = 0; u < img.cols; ++u) {
+    EXPECT_EQ(r.at<std::uint8_t>(80, u), 70 - 40);  // the line above the floor
+    EXPECT_EQ(r.at<std::uint8_t>(79, u), 55 - 40);
+    for (int v = 0; v < img.rows; ++v)
+      if (std::abs(v - 80) > 1) EXPECT_EQ(r.at<std::uint8_t>(v, u), 0) << "row " << v;  // flat, step, border
+  }
+  // With the ridge heights the Radon line is the stripe, not the face's rows; on the
+  // plain filtered image it lies on the brighter face's rows, beyond the peak search's
+  // +-6 px of the stripe.
+  const StripeLine on_ridge = RadonLine(r);
+  ASSERT_TRUE(on_ridge.found);
+  EXPECT_NEAR(on_ridge.RowAt(30.0), 80.0, 1.0);
+  const StripeLine on_plain = RadonLine(img);
+  ASSERT_TRUE(on_plain.found);
+  EXPECT_GT(std::abs(on_plain.RowAt(30.0) - 80.0), 6.0);
+}
+
+TEST(RidgeFilter, RejectsAGapBelowOne) {
+  const cv::Mat img(10, 10, CV_8U, cv::Scalar(0));
+  EXPECT_THROW(RidgeFilter(img, 0), ValidationError);
+  PeakOptions o;
+  o.ridge_gap_px = 1;
+  try {
+    o.Validate();
+    FAIL() << "expected ValidationError";
+  } catch (const ValidationError& e) {
+    EXPECT_EQ(e.field(), "peaks.ridge_gap_px");
+  }
+}
+
 }  // namespace
 }  // namespace palletdock::perception

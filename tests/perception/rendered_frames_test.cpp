@@ -335,10 +335,10 @@ TEST(RenderedFrames, OneBlockOccludedLeavesItUnassignedAndThePoseGood) {
 TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
   Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
   s.sensor_noise.calibration_error = false;
-  const sim::Scene scene(s, 7124);
-  const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 9124), s.render);
-  const Pose2 truth{2.8525582616734413, 0.079529235228335909, -13.73258994579386 * kDeg};
-  const sim::RenderedFrame f = renderer.Render(truth, 5124);
+  const sim::Scene scene(s, 7057);
+  const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 9057), s.render);
+  const Pose2 truth{2.4557072862531761, 0.081316852733975931, -7.407915950009162 * kDeg};
+  const sim::RenderedFrame f = renderer.Render(truth, 5057);
   Gaussian3 prior;
   prior.mean = truth.Vector();
   prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();

@@ -31,9 +31,13 @@ namespace palletdock::mission {
 
 /// Whether hypothesis `h` associates the segments of `details` with the front blocks
 /// as the renderer's `truth` says: each assigned segment's samples lie mostly on its
-/// block's face or bevel, and (unless allow_missed_blocks) every block whose face shows
-/// in at least three columns is assigned; with allow_missed_blocks at least two blocks
-/// must be assigned, or every such block when fewer than two show.
+/// block's face or bevel, and (unless allow_missed_blocks) every block in view is
+/// assigned; with allow_missed_blocks at least two blocks must be assigned, or every
+/// block in view when fewer than two are. A block is in view when both its outer edges
+/// are inside the image and its face shows the stripe (the laser hits the face and the
+/// camera sees the hit) in at least three columns and in at least half the columns
+/// between its outer edges: a sliver left by the image's side or by a load, or a face
+/// whose stripe the camera cannot see, gives perception nothing to assign.
 bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetails& details,
                      const sim::FrameTruth& truth, bool allow_missed_blocks = false);
 

@@ -25,7 +25,8 @@
 ///   and parallelism: the others given the first, each line's variance plus half the
 ///   systematic terms)
 /// + for each edge the fit used: log N(r; sqrt(edge sigma^2 + edge_systematic_px^2))
-///   against lying anywhere in its gate
+///   against lying anywhere in its gate (for an edge read as either end of a bevel,
+///   the std adds half the bevel's image length and the window its whole length)
 /// + log_hidden per block left unassigned although it would be in the image, or
 ///   log_occluded when a nearer surface covers most of its columns, or, when likelier,
 ///   log_occluder_prior with an unassigned block-sized segment over its columns scored as

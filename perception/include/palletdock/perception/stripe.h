@@ -69,6 +69,13 @@ struct RadonOptions {
   void Validate(const std::string& name = "radon") const;
 };
 
+/// The ridge heights of the CV_8U image `filtered` (a RedFilter), column by column:
+/// out(v, u) = max(0, f(v, u) - max(f(v - gap, u), f(v + gap, u))), one side only in
+/// the first and last `gap` rows. A line narrower than 2 gap keeps its height; the
+/// red of a lit face or the floor (flat) and the border between two of them (a step)
+/// vanish, so that they neither vote for the stripe's line nor pass for its peak.
+cv::Mat RidgeFilter(const cv::Mat& filtered, int gap);
+
 /// The strongest line of the CV_8U image `filtered` (the RedFilter of a roi), by a
 /// Radon transform over the angle band only, summing the voting pixels along lines
 /// (bins of 1 px in rho, refined by a parabola over the neighbouring bins). Reference
@@ -124,26 +131,31 @@ double CentreOfGravityOver(const float* profile, int size, int lo, int hi);
 /// crossing is outside the profile.
 double HalfMaximumWidth(const float* profile, int size, int i0);
 
-/// One column's stripe centre.
+/// One column's stripe centre: the pixel of the largest ridge height (PeakOptions::
+/// ridge_gap_px) within half_window_px of any line, refined on the filtered profile.
 struct StripePeak {
   double u_px{0.0};
   double v_px{0.0};
-  float amplitude{0.0f};  ///< filtered value at the peak pixel
+  float amplitude{0.0f};  ///< the filtered value's ridge height at the peak pixel (RidgeFilter)
   bool saturated{false};  ///< the red channel is clipped at the peak
 };
 
 struct PeakOptions {
   double red_gain{2.0};        ///< k of the colour filter
   int half_window_px{6};       ///< search +- this many rows about the Radon line
-  double min_amplitude{12.0};  ///< of the filtered value at the peak
+  /// A profile pixel's ridge height: its value less the larger of the values this many
+  /// rows above and below (RidgeFilter). The stripe (a few px wide) keeps its height;
+  /// a lit surface's flat colour, a step between two surfaces and a broad glint do not.
+  int ridge_gap_px{8};
+  double min_amplitude{12.0};  ///< of the ridge height at the peak
   /// Peaks below this fraction of the 90th percentile of the columns' peaks are dropped.
   double relative_amplitude{0.3};
   PeakEstimator estimator{PeakEstimator::kCentreOfGravityWide};  ///< chosen by measured error (docs/perception.md)
   void Validate(const std::string& name = "peaks") const;
 };
 
-/// In every column of `roi`, the brightest filtered pixel within +-half_window of
-/// any of `lines` (given in frame coordinates), refined to sub-pixel (a column has at
+/// In every column of `roi`, the filtered pixel of the largest ridge height within
+/// +-half_window of any of `lines` (given in frame coordinates), refined to sub-pixel (a column has at
 /// most one laser hit, so one peak). Saturated peaks (two or more clipped red pixels)
 /// keep the wide centre of gravity when that is the estimator (the clipped profile stays
 /// symmetric); otherwise they use Blais-Rioux, or the clipped plateau's centre where
