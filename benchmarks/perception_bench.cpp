@@ -17,7 +17,8 @@ namespace {
 struct Fixture {
   Scenario scenario;
   cv::Mat frame;
-  cv::Mat roi_filtered;  // the red filter of the no-prior band (1280 x ~180)
+  cv::Mat roi_red;       // the red filter of the no-prior band (1280 x ~180)
+  cv::Mat roi_filtered;  // its ridge heights, what the pipeline's Radon transform reads
   Gaussian3 prior;
   Fixture() {
     cv::setNumThreads(1);  // one thread, for OpenCV's parallel Radon too
@@ -29,7 +30,8 @@ struct Fixture {
     const Pose2 X{2.5, 0.05, 0.1};
     frame = renderer.Render(X, 11).image;
     const Roi roi = RoiWithoutPrior(RangeCamera(scenario.camera));
-    roi_filtered = RedFilter(frame, 2.0, roi.Rect());
+    roi_red = RedFilter(frame, 2.0, roi.Rect());
+    roi_filtered = RidgeFilter(roi_red, PeakOptions{}.ridge_gap_px);
     prior.mean = Eigen::Vector3d(2.52, 0.04, 0.09);
     prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 0.035 * 0.035).asDiagonal();
   }
@@ -55,6 +57,13 @@ void BM_RadonOwn(benchmark::State& state) {
                  " ROI, +-6 deg band");
 }
 BENCHMARK(BM_RadonOwn)->Unit(benchmark::kMillisecond);
+
+void BM_RidgeFilter(benchmark::State& state) {
+  const Fixture& f = Get();
+  for (auto _ : state) benchmark::DoNotOptimize(RidgeFilter(f.roi_red, PeakOptions{}.ridge_gap_px));
+  state.SetLabel(std::to_string(f.roi_red.cols) + "x" + std::to_string(f.roi_red.rows) + " ROI");
+}
+BENCHMARK(BM_RidgeFilter)->Unit(benchmark::kMillisecond);
 
 void BM_FramePass(benchmark::State& state) {
   const Fixture& f = Get();

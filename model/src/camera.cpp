@@ -35,6 +35,14 @@ RangeCamera::RangeCamera(const CameraParams& params)
   params_.Validate();
 }
 
+std::optional<Eigen::Vector2d> RangeCamera::ProjectAbovePlane(const Eigen::Vector2d& p_V, double height_m) const {
+  const Eigen::Vector2d p_U = r_VU_.transpose() * (p_V - t_VU_);
+  const double h = params_.baseline_m - height_m, f = params_.focal_px;
+  const double xc = p_U.x() * cos_phi_ + h * sin_phi_;
+  if (xc <= 1e-3) return std::nullopt;
+  return Eigen::Vector2d(params_.cx_px - f * p_U.y() / xc, params_.cy_px + f * (h * cos_phi_ - p_U.x() * sin_phi_) / xc);
+}
+
 std::optional<Eigen::Vector2d> RangeCamera::Project(const Eigen::Vector2d& p_V, Eigen::Matrix2d* J) const {
   const Eigen::Matrix2d r_UV = r_VU_.transpose();
   const Eigen::Vector2d p_U = r_UV * (p_V - t_VU_);

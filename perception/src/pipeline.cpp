@@ -84,8 +84,15 @@ void PerceptionOptions::Validate(const std::string& name) const {
                           "must be > min_segment_m (" + std::to_string(max_segment_m) + " <= " + std::to_string(min_segment_m) + ")");
   if (!(amplitude_jump > 1.0))
     throw ValidationError(name + ".amplitude_jump", "must be > 1 (" + std::to_string(amplitude_jump) + ")");
-  if (!(max_segment_m > min_segment_m))
-    throw ValidationError(name + ".max_segment_m", "must exceed min_segment_m (" + std::to_string(max_segment_m) + ")");
+  positive("deck_edge_min", deck_edge_min);
+  if (deck_edge_half_window_px < 1 || deck_edge_half_window_px > 10)
+    throw ValidationError(name + ".deck_edge_half_window_px",
+                          "must be in 1..10 (" + std::to_string(deck_edge_half_window_px) + ")");
+  for (const auto& [field, rate] : {std::pair{"deck_edge_rate_block", deck_edge_rate_block},
+                                    std::pair{"deck_edge_rate_load", deck_edge_rate_load},
+                                    std::pair{"deck_edge_rate_clutter", deck_edge_rate_clutter}})
+    if (!(rate > 0.0 && rate < 1.0))
+      throw ValidationError(name + "." + field, "must be in (0, 1) (" + std::to_string(rate) + ")");
   if (min_points < 3) throw ValidationError(name + ".min_points", "must be >= 3 (" + std::to_string(min_points) + ")");
   positive("bend_chi2", bend_chi2);
   positive("bend_min_rad", bend_min_rad);
@@ -125,6 +132,20 @@ Perception::Perception(const CameraParams& camera, const PalletDescription& pall
 
 namespace {
 
+// d/du of the intensity image G + B over `box` of the frame (3x3 Sobel, CV_32F; its
+// outer rows and columns see OpenCV's border extrapolation and are not to be read).
+cv::Mat IntensityGradientU(const cv::Mat& bgr, const cv::Rect& box) {
+  cv::Mat gb(box.height, box.width, CV_16S);
+  for (int r = 0; r < box.height; ++r) {
+    const std::uint8_t* p = bgr.ptr<std::uint8_t>(box.y + r) + 3 * box.x;
+    std::int16_t* q = gb.ptr<std::int16_t>(r);
+    for (int c = 0; c < box.width; ++c) q[c] = static_cast<std::int16_t>(p[3 * c] + p[3 * c + 1]);
+  }
+  cv::Mat dx;
+  cv::Sobel(gb, dx, CV_32F, 1, 0, 3);
+  return dx;
+}
+
 // The peaks of |d/du (G + B)| (Sobel, summed over the face's rows below the stripe)
 // in columns [u_lo, u_hi] at the block whose stripe is at row v_stripe, optical depth xc.
 // A vertical edge of the scene is not vertical in the image: the camera is tilted by
@@ -147,14 +168,7 @@ std::vector<ImageEdge> FindEdges(const cv::Mat& bgr, int u_lo, int u_hi, double 
   const int margin = static_cast<int>(std::ceil(std::abs(drift) * (r_hi - v_stripe))) + 1;
   const int b_lo = std::max(1, u_lo - margin), b_hi = std::min(bgr.cols - 2, u_hi + margin);
   const cv::Rect box(b_lo - 1, r_lo - 1, b_hi - b_lo + 3, r_hi - r_lo + 3);
-  cv::Mat gb(box.height, box.width, CV_16S);
-  for (int r = 0; r < box.height; ++r) {
-    const std::uint8_t* p = bgr.ptr<std::uint8_t>(box.y + r) + 3 * box.x;
-    std::int16_t* q = gb.ptr<std::int16_t>(r);
-    for (int c = 0; c < box.width; ++c) q[c] = static_cast<std::int16_t>(p[3 * c] + p[3 * c + 1]);
-  }
-  cv::Mat dx;
-  cv::Sobel(gb, dx, CV_32F, 1, 0, 3);
+  const cv::Mat dx = IntensityGradientU(bgr, box);
   const int n = u_hi - u_lo + 1;
   std::vector<double> d(static_cast<std::size_t>(n), 0.0);
   for (int r = 1; r < box.height - 1; ++r) {
@@ -179,6 +193,29 @@ std::vector<ImageEdge> FindEdges(const cv::Mat& bgr, int u_lo, int u_hi, double 
     out.push_back({true, u_lo + i + frac, b});
   }
   return out;
+}
+
+// The strongest vertical edge of the intensity (G + B) image within u0 +- half columns,
+// over the rows strictly between v_top and v_bottom less a pixel at each end: the mean
+// over those rows of |d/du| (Sobel / 8), the largest over the columns. NaN when the
+// band holds no row or column inside the image.
+double BandEdgeStrength(const cv::Mat& bgr, double u0, double v_top, double v_bottom, int half) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  if (!std::isfinite(u0) || !std::isfinite(v_top) || !std::isfinite(v_bottom)) return nan;
+  const int r0 = std::max(1, static_cast<int>(std::ceil(v_top)) + 1);
+  const int r1 = std::min(bgr.rows - 2, static_cast<int>(std::floor(v_bottom)) - 1);
+  const int c0 = std::max(1, static_cast<int>(std::lround(u0)) - half);
+  const int c1 = std::min(bgr.cols - 2, static_cast<int>(std::lround(u0)) + half);
+  if (r1 < r0 || c1 < c0) return nan;
+  const cv::Rect box(c0 - 1, r0 - 1, c1 - c0 + 3, r1 - r0 + 3);
+  const cv::Mat dx = IntensityGradientU(bgr, box);
+  double best = 0.0;
+  for (int c = 1; c < box.width - 1; ++c) {
+    double sum = 0.0;
+    for (int r = 1; r < box.height - 1; ++r) sum += dx.at<float>(r, c);
+    best = std::max(best, std::abs(sum) / (8.0 * (box.height - 2)));
+  }
+  return best;
 }
 
 }  // namespace
@@ -453,6 +490,29 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   const double log_width_clutter = -std::log(options_.max_segment_m - options_.min_segment_m);
   const double log_place_clutter = -std::log(lateral_span_m) - std::log(depth_span_m) - std::log(std::numbers::pi);
   auto log_normal = [](double r, double sigma) { return -0.5 * r * r / (sigma * sigma) - std::log(sigma) - 0.5 * kLog2Pi; };
+  // The deck's front board over plane point p_V (its rows: block top to deck top above
+  // the laser plane) at column u: whether a vertical edge shows there, scored as the
+  // log-ratio of its rate under `rate` (block or load) to its rate above clutter; 0
+  // when the board is outside the image.
+  const double board_lo = pallet_.block_height_m - cp.laser_height_m;
+  const double board_hi = board_lo + pallet_.deck_thickness_m;
+  auto deck_evidence = [&](const Eigen::Vector2d& p_V, double u, double rate) {
+    if (!options_.deck_band_evidence || !p_V.allFinite()) return 0.0;
+    const auto top = camera_.ProjectAbovePlane(p_V, board_hi), bottom = camera_.ProjectAbovePlane(p_V, board_lo);
+    if (!top || !bottom) return 0.0;
+    const double strength =
+        BandEdgeStrength(bgr, u, top->y(), bottom->y(), options_.deck_edge_half_window_px);
+    if (!std::isfinite(strength)) return 0.0;
+    const double rc = options_.deck_edge_rate_clutter;
+    return strength >= options_.deck_edge_min ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
+  };
+  // Per candidate segment, the evidence of both its ends for its being a load.
+  std::vector<double> load_deck_evidence(det.segments.size(), 0.0);
+  for (int k : cand) {
+    const Segment& sk = det.segments[k];
+    load_deck_evidence[k] = deck_evidence(det.points_V[sk.first], sk.u_left_px, options_.deck_edge_rate_load) +
+                            deck_evidence(det.points_V[sk.last], sk.u_right_px, options_.deck_edge_rate_load);
+  }
   // The assigned segments' lines (each one's offset at its centroid and slope, with
   // their variances plus half the systematic terms each) about one common front line
   // x = a + b y: the log-density of the others given the first (flat prior on a, b),
@@ -619,6 +679,26 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       if (c.hypothesis.segment_of_block[j] >= 0)
         for (int side = 0; side < 2; ++side)
           if (side_edges(c.edges, j, side) == 0) ll += options_.log_missing_edge;
+    // The deck's board above each assigned block's inner sides (its outer sides at the
+    // board's ends show the board's own end).
+    for (int j = 0; j < n_blocks; ++j) {
+      if (c.hypothesis.segment_of_block[j] < 0) continue;
+      const Block& b = pallet_.front_blocks[j];
+      for (int side = 0; side < 2; ++side) {
+        const double y = b.center_y_m + (side == 0 ? -0.5 : 0.5) * b.width_m;
+        if (std::abs(y) > 0.5 * pallet_.width_m - 0.01) continue;
+        const Segment& sj = det.segments[c.hypothesis.segment_of_block[j]];
+        const Eigen::Vector2d p_V = c.fit.X_VP.TransformPoint({0.0, y});
+        const auto mid = camera_.ProjectAbovePlane(p_V, 0.5 * (board_lo + board_hi));
+        const auto at = camera_.Project(p_V);
+        if (!mid || !at) continue;
+        // Read at the assigned segment's end nearer to the side (where the side is if
+        // the segment is the block; a load's side, if it is a load), moved by the
+        // image's drift of the side's predicted column between the stripe and the board.
+        const double u_end = std::abs(sj.u_left_px - at->x()) < std::abs(sj.u_right_px - at->x()) ? sj.u_left_px : sj.u_right_px;
+        ll += deck_evidence(p_V, u_end + (mid->x() - at->x()), options_.deck_edge_rate_block);
+      }
+    }
     const Pose2 X_PV = Inverse(c.fit.X_VP);
     std::vector<bool> used_occluders(det.segments.size(), false);
     for (int j = 0; j < n_blocks; ++j) {
@@ -662,7 +742,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
                                     options_.parallel_sigma_rad * options_.parallel_sigma_rad);
         if (std::abs(ra) > options_.gate_sigmas * sa) continue;
         const double gain = -std::log(options_.occluder_depth_span_m) - std::log(sk.width_m + b.width_m) +
-                            log_normal(ra, sa) - log_place_clutter;
+                            log_normal(ra, sa) - log_place_clutter + load_deck_evidence[k];
         if (gain > occluder) occluder = gain, occluder_k = k;
       }
       int nearer = 0;

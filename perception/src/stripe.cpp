@@ -496,7 +496,7 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
       off = PeakOffset(col.prof, col.n, col.i0, options.estimator);
     }
     if (!std::isfinite(off)) continue;
-    peaks.push_back({static_cast<double>(col.u), col.a + col.i0 + off, col.ridge, col.saturated});
+    peaks.push_back({static_cast<double>(col.u), col.a + col.i0 + off, col.prof[col.i0], col.saturated});
   }
   // Drop the columns whose peak is weak against the stripe's typical one (noise where
   // the laser hits nothing).

@@ -27,6 +27,28 @@ TEST(RangeCamera, ProjectionFollowsEquation13) {
   EXPECT_NEAR(uv->y(), 479.5 + f * (h * std::cos(phi) - x * std::sin(phi)) / xc, 1e-9);
 }
 
+// A point at the pinhole's height lies on the horizontal ray through it: phi above the
+// optical axis, row cy - f tan(phi), at any distance; at height 0 it is Project's.
+TEST(RangeCamera, ProjectionAboveThePlaneMeetsItsClosedForms) {
+  const RangeCamera cam(Mounted());
+  const CameraParams& p = cam.params();
+  for (const double x : {1.0, 2.5, 4.0}) {
+    const Eigen::Vector2d ahead_V = Eigen::Vector2d(p.mount_x_m, p.mount_y_m) +
+                                    x * Eigen::Vector2d(std::cos(p.mount_yaw_rad), std::sin(p.mount_yaw_rad));
+    const auto level = cam.ProjectAbovePlane(ahead_V, p.baseline_m);
+    ASSERT_TRUE(level);
+    EXPECT_NEAR(level->x(), p.cx_px, 1e-9);
+    EXPECT_NEAR(level->y(), p.cy_px - p.focal_px * std::tan(p.tilt_rad), 1e-9);
+    const Eigen::Vector2d q_V = ahead_V + Eigen::Vector2d(0.1, 0.3);
+    const auto on_plane = cam.ProjectAbovePlane(q_V, 0.0), projected = cam.Project(q_V);
+    ASSERT_TRUE(on_plane && projected);
+    EXPECT_NEAR((*on_plane - *projected).norm(), 0.0, 1e-9);
+    const auto above = cam.ProjectAbovePlane(q_V, 0.04);  // higher in the image
+    ASSERT_TRUE(above);
+    EXPECT_LT(above->y(), projected->y());
+  }
+}
+
 TEST(RangeCamera, TriangulationInvertsProjectionTo1e9m) {
   const RangeCamera cam(Mounted());
   std::mt19937_64 rng(11);

@@ -332,32 +332,57 @@ TEST(RenderedFrames, OneBlockOccludedLeavesItUnassignedAndThePoseGood) {
 // 62 mm deep. Scored as the occluder of the blocks it covers (log_occluder_prior), the
 // box leaves the right block's true hypothesis best. (Scene 7057, where this was found,
 // is read right without the occluder too since the side faces' far ends are set aside.)
-TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
+// A clutter frame (scene, camera and noise seeds k + 7000, 9000, 5000) at `truth`, with a
+// prior ROI about it: with `with` the best hypothesis is the true association at a pose
+// consistent with its covariance; with `without` it is wrong and off by more than
+// min_dx_m in x (the case the option guards against).
+void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOptions& with,
+                                   const PerceptionOptions& without, double min_dx_m) {
   Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
   s.sensor_noise.calibration_error = false;
-  const sim::Scene scene(s, 7057);
-  const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 9057), s.render);
-  const Pose2 truth{2.4557072862531761, 0.081316852733975931, -7.407915950009162 * kDeg};
-  const sim::RenderedFrame f = renderer.Render(truth, 5057);
+  const sim::Scene scene(s, 7000 + k);
+  const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 9000 + k), s.render);
+  const sim::RenderedFrame f = renderer.Render(truth, 5000 + k);
   Gaussian3 prior;
   prior.mean = truth.Vector();
   prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
-  PerceptionOptions without;
-  without.log_occluder_prior = -1000.0;  // the occluder explanation never the likelier
-  for (const bool occluder : {true, false}) {
-    const Perception perception(s.camera, s.pallet, s.sensor_noise, occluder ? PerceptionOptions{} : without);
+  for (const bool on : {true, false}) {
+    const Perception perception(s.camera, s.pallet, s.sensor_noise, on ? with : without);
     PerceptionDetails d;
     const Observation o = perception.Process(f.image, prior, &d);
     ASSERT_TRUE(o.HasPose()) << o.message;
     const PoseHypothesis& h = o.hypotheses.front();
-    if (occluder) {
+    if (on) {
       EXPECT_TRUE(AssignmentIsTrue(h, d, f.truth)) << h.label;
       EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25) << h.label;
-    } else {  // the case this guards against: the load taken for the middle block
+    } else {
       EXPECT_FALSE(AssignmentIsTrue(h, d, f.truth)) << h.label;
-      EXPECT_GT(std::abs(h.X_VP.x - truth.x), 0.03) << h.label;
+      EXPECT_GT(std::abs(h.X_VP.x - truth.x), min_dx_m) << h.label;
     }
   }
+}
+
+// Boxes hang before the left and middle blocks; without the occluder explanation the box
+// before the middle block is taken for it alone.
+TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
+  PerceptionOptions with;
+  with.deck_band_evidence = false;  // the occluder rule alone (the deck's board is tested below)
+  PerceptionOptions without = with;
+  without.log_occluder_prior = -1000.0;  // the occluder explanation never the likelier
+  ExpectOptionMendsClutterFrame(407, {2.2839452077047886, 0.073335501242597106, 8.2602327245268867 * kDeg}, with,
+                                without, 0.03);
+}
+
+// A load box hangs in front of the pallet, flush with its front and as wide as a block,
+// where the middle block would be (the middle and right blocks are hidden). Its sides'
+// edges continue up over the deck's front board, which a block's do not: with that
+// evidence the left block alone is the answer; without it the box is taken for the
+// middle block and the pose is 2 cm off.
+TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
+  PerceptionOptions without;
+  without.deck_band_evidence = false;
+  ExpectOptionMendsClutterFrame(181, {2.2126612343786749, -0.0098035881167726213, 6.412258800389349 * kDeg},
+                                PerceptionOptions{}, without, 0.01);
 }
 
 TEST(RenderedFrames, RedDistractorBesideThePalletIsNotTakenForABlock) {

@@ -53,6 +53,11 @@ class RangeCamera {
   /// @return nullopt when the point lies behind the camera (x_c <= 1 mm).
   std::optional<Eigen::Vector2d> Project(const Eigen::Vector2d& p_V, Eigen::Matrix2d* J = nullptr) const;
 
+  /// Projects the point `height_m` above the laser plane over plane point p_V (vehicle
+  /// frame): the pinhole is then baseline - height above it. Height 0 is Project.
+  /// @return nullopt when the point lies behind the camera.
+  std::optional<Eigen::Vector2d> ProjectAbovePlane(const Eigen::Vector2d& p_V, double height_m) const;
+
   /// Triangulates image point (u, v) (on the laser stripe) to the laser plane, vehicle
   /// frame. @param J if not null, receives d(p_V) / d(u, v).
   /// @return nullopt when the row lies at or above the horizon of the plane.

@@ -136,7 +136,7 @@ double HalfMaximumWidth(const float* profile, int size, int i0);
 struct StripePeak {
   double u_px{0.0};
   double v_px{0.0};
-  float amplitude{0.0f};  ///< the filtered value's ridge height at the peak pixel (RidgeFilter)
+  float amplitude{0.0f};  ///< the filtered value at the peak pixel (chosen by its ridge height)
   bool saturated{false};  ///< the red channel is clipped at the peak
 };
 
