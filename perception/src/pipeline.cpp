@@ -84,13 +84,20 @@ void PerceptionOptions::Validate(const std::string& name) const {
                           "must be > min_segment_m (" + std::to_string(max_segment_m) + " <= " + std::to_string(min_segment_m) + ")");
   if (!(amplitude_jump > 1.0))
     throw ValidationError(name + ".amplitude_jump", "must be > 1 (" + std::to_string(amplitude_jump) + ")");
-  positive("deck_edge_min", deck_edge_min);
-  if (deck_edge_half_window_px < 1 || deck_edge_half_window_px > 10)
-    throw ValidationError(name + ".deck_edge_half_window_px",
-                          "must be in 1..10 (" + std::to_string(deck_edge_half_window_px) + ")");
+  positive("band_edge_min", band_edge_min);
+  if (band_edge_half_window_px < 1 || band_edge_half_window_px > 10)
+    throw ValidationError(name + ".band_edge_half_window_px",
+                          "must be in 1..10 (" + std::to_string(band_edge_half_window_px) + ")");
+  if (!(floor_band_bottom_m >= 0.0 && floor_band_top_m > floor_band_bottom_m))
+    throw ValidationError(name + ".floor_band_top_m", "must exceed floor_band_bottom_m >= 0 (" +
+                                                          std::to_string(floor_band_top_m) + ", " +
+                                                          std::to_string(floor_band_bottom_m) + ")");
   for (const auto& [field, rate] : {std::pair{"deck_edge_rate_block", deck_edge_rate_block},
                                     std::pair{"deck_edge_rate_load", deck_edge_rate_load},
-                                    std::pair{"deck_edge_rate_clutter", deck_edge_rate_clutter}})
+                                    std::pair{"deck_edge_rate_clutter", deck_edge_rate_clutter},
+                                    std::pair{"floor_edge_rate_block", floor_edge_rate_block},
+                                    std::pair{"floor_edge_rate_load", floor_edge_rate_load},
+                                    std::pair{"floor_edge_rate_clutter", floor_edge_rate_clutter}})
     if (!(rate > 0.0 && rate < 1.0))
       throw ValidationError(name + "." + field, "must be in (0, 1) (" + std::to_string(rate) + ")");
   if (min_points < 3) throw ValidationError(name + ".min_points", "must be >= 3 (" + std::to_string(min_points) + ")");
@@ -490,28 +497,44 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   const double log_width_clutter = -std::log(options_.max_segment_m - options_.min_segment_m);
   const double log_place_clutter = -std::log(lateral_span_m) - std::log(depth_span_m) - std::log(std::numbers::pi);
   auto log_normal = [](double r, double sigma) { return -0.5 * r * r / (sigma * sigma) - std::log(sigma) - 0.5 * kLog2Pi; };
-  // The deck's front board over plane point p_V (its rows: block top to deck top above
-  // the laser plane) at column u: whether a vertical edge shows there, scored as the
-  // log-ratio of its rate under `rate` (block or load) to its rate above clutter; 0
-  // when the board is outside the image.
+  // A band of the image over plane point p_V, from h_lo to h_hi above the laser plane,
+  // about the column u_stripe has at the stripe (moved by the image's drift of a vertical
+  // edge between the stripe and the band): whether a vertical edge shows there, scored
+  // as the log-ratio of its rate under the reading (`rate`: block or load) to its rate
+  // `rc` above clutter; 0 when the band is outside the image.
+  auto band_evidence = [&](const Eigen::Vector2d& p_V, double u_stripe, double h_lo, double h_hi, double rate,
+                           double rc) {
+    if (!p_V.allFinite()) return 0.0;
+    const auto top = camera_.ProjectAbovePlane(p_V, h_hi), bottom = camera_.ProjectAbovePlane(p_V, h_lo);
+    const auto mid = camera_.ProjectAbovePlane(p_V, 0.5 * (h_lo + h_hi)), at = camera_.Project(p_V);
+    if (!top || !bottom || !mid || !at) return 0.0;
+    const double strength = BandEdgeStrength(bgr, u_stripe + mid->x() - at->x(), top->y(), bottom->y(),
+                                             options_.band_edge_half_window_px);
+    if (!std::isfinite(strength)) return 0.0;
+    return strength >= options_.band_edge_min ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
+  };
+  // The deck's front board (block top to deck top) and the floor band at a side.
   const double board_lo = pallet_.block_height_m - cp.laser_height_m;
   const double board_hi = board_lo + pallet_.deck_thickness_m;
+  const double floor_lo = options_.floor_band_bottom_m - cp.laser_height_m;
+  const double floor_hi = options_.floor_band_top_m - cp.laser_height_m;
   auto deck_evidence = [&](const Eigen::Vector2d& p_V, double u, double rate) {
-    if (!options_.deck_band_evidence || !p_V.allFinite()) return 0.0;
-    const auto top = camera_.ProjectAbovePlane(p_V, board_hi), bottom = camera_.ProjectAbovePlane(p_V, board_lo);
-    if (!top || !bottom) return 0.0;
-    const double strength =
-        BandEdgeStrength(bgr, u, top->y(), bottom->y(), options_.deck_edge_half_window_px);
-    if (!std::isfinite(strength)) return 0.0;
-    const double rc = options_.deck_edge_rate_clutter;
-    return strength >= options_.deck_edge_min ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
+    return options_.deck_band_evidence
+               ? band_evidence(p_V, u, board_lo, board_hi, rate, options_.deck_edge_rate_clutter)
+               : 0.0;
+  };
+  auto floor_evidence = [&](const Eigen::Vector2d& p_V, double u, double rate) {
+    return options_.floor_band_evidence
+               ? band_evidence(p_V, u, floor_lo, floor_hi, rate, options_.floor_edge_rate_clutter)
+               : 0.0;
   };
   // Per candidate segment, the evidence of both its ends for its being a load.
-  std::vector<double> load_deck_evidence(det.segments.size(), 0.0);
+  std::vector<double> load_band_evidence(det.segments.size(), 0.0);
   for (int k : cand) {
     const Segment& sk = det.segments[k];
-    load_deck_evidence[k] = deck_evidence(det.points_V[sk.first], sk.u_left_px, options_.deck_edge_rate_load) +
-                            deck_evidence(det.points_V[sk.last], sk.u_right_px, options_.deck_edge_rate_load);
+    for (const auto& [i, u] : {std::pair{sk.first, sk.u_left_px}, std::pair{sk.last, sk.u_right_px}})
+      load_band_evidence[k] += deck_evidence(det.points_V[i], u, options_.deck_edge_rate_load) +
+                               floor_evidence(det.points_V[i], u, options_.floor_edge_rate_load);
   }
   // The assigned segments' lines (each one's offset at its centroid and slope, with
   // their variances plus half the systematic terms each) about one common front line
@@ -680,23 +703,23 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         for (int side = 0; side < 2; ++side)
           if (side_edges(c.edges, j, side) == 0) ll += options_.log_missing_edge;
     // The deck's board above each assigned block's inner sides (its outer sides at the
-    // board's ends show the board's own end).
+    // board's ends show the board's own end), and the floor band at every side. Read at
+    // the assigned segment's end nearer to the side: where the side is if the segment is
+    // the block, a load's side if it is a load.
     for (int j = 0; j < n_blocks; ++j) {
       if (c.hypothesis.segment_of_block[j] < 0) continue;
       const Block& b = pallet_.front_blocks[j];
+      const Segment& sj = det.segments[c.hypothesis.segment_of_block[j]];
       for (int side = 0; side < 2; ++side) {
         const double y = b.center_y_m + (side == 0 ? -0.5 : 0.5) * b.width_m;
-        if (std::abs(y) > 0.5 * pallet_.width_m - 0.01) continue;
-        const Segment& sj = det.segments[c.hypothesis.segment_of_block[j]];
         const Eigen::Vector2d p_V = c.fit.X_VP.TransformPoint({0.0, y});
-        const auto mid = camera_.ProjectAbovePlane(p_V, 0.5 * (board_lo + board_hi));
         const auto at = camera_.Project(p_V);
-        if (!mid || !at) continue;
-        // Read at the assigned segment's end nearer to the side (where the side is if
-        // the segment is the block; a load's side, if it is a load), moved by the
-        // image's drift of the side's predicted column between the stripe and the board.
-        const double u_end = std::abs(sj.u_left_px - at->x()) < std::abs(sj.u_right_px - at->x()) ? sj.u_left_px : sj.u_right_px;
-        ll += deck_evidence(p_V, u_end + (mid->x() - at->x()), options_.deck_edge_rate_block);
+        if (!at) continue;
+        const double u_end =
+            std::abs(sj.u_left_px - at->x()) < std::abs(sj.u_right_px - at->x()) ? sj.u_left_px : sj.u_right_px;
+        if (std::abs(y) <= 0.5 * pallet_.width_m - 0.01)
+          ll += deck_evidence(p_V, u_end, options_.deck_edge_rate_block);
+        ll += floor_evidence(p_V, u_end, options_.floor_edge_rate_block);
       }
     }
     const Pose2 X_PV = Inverse(c.fit.X_VP);
@@ -742,7 +765,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
                                     options_.parallel_sigma_rad * options_.parallel_sigma_rad);
         if (std::abs(ra) > options_.gate_sigmas * sa) continue;
         const double gain = -std::log(options_.occluder_depth_span_m) - std::log(sk.width_m + b.width_m) +
-                            log_normal(ra, sa) - log_place_clutter + load_deck_evidence[k];
+                            log_normal(ra, sa) - log_place_clutter + load_band_evidence[k];
         if (gain > occluder) occluder = gain, occluder_k = k;
       }
       int nearer = 0;

@@ -334,10 +334,16 @@ TEST(RenderedFrames, OneBlockOccludedLeavesItUnassignedAndThePoseGood) {
 // is read right without the occluder too since the side faces' far ends are set aside.)
 // A clutter frame (scene, camera and noise seeds k + 7000, 9000, 5000) at `truth`, with a
 // prior ROI about it: with `with` the best hypothesis is the true association at a pose
-// consistent with its covariance; with `without` it is wrong and off by more than
-// min_dx_m in x (the case the option guards against).
+// consistent with its covariance; with `without` it is wrong and, when min_dx_m >= 0,
+// off by more than min_dx_m in x (the case the option guards against). True: each
+// block taken gets its own segment, and with every_block_in_view no block in view is
+// left out.
 void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOptions& with,
-                                   const PerceptionOptions& without, double min_dx_m) {
+                                   const PerceptionOptions& without, double min_dx_m,
+                                   bool every_block_in_view = false) {
+  auto is_true = [&](const PoseHypothesis& h, const PerceptionDetails& d, const sim::FrameTruth& t) {
+    return mission::TrueAssociation(h, d, t, /*allow_missed_blocks=*/!every_block_in_view);
+  };
   Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
   s.sensor_noise.calibration_error = false;
   const sim::Scene scene(s, 7000 + k);
@@ -353,11 +359,11 @@ void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOp
     ASSERT_TRUE(o.HasPose()) << o.message;
     const PoseHypothesis& h = o.hypotheses.front();
     if (on) {
-      EXPECT_TRUE(AssignmentIsTrue(h, d, f.truth)) << h.label;
+      EXPECT_TRUE(is_true(h, d, f.truth)) << h.label;
       EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25) << h.label;
     } else {
-      EXPECT_FALSE(AssignmentIsTrue(h, d, f.truth)) << h.label;
-      EXPECT_GT(std::abs(h.X_VP.x - truth.x), min_dx_m) << h.label;
+      EXPECT_FALSE(is_true(h, d, f.truth)) << h.label;
+      if (min_dx_m >= 0.0) EXPECT_GT(std::abs(h.X_VP.x - truth.x), min_dx_m) << h.label;
     }
   }
 }
@@ -383,6 +389,17 @@ TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
   without.deck_band_evidence = false;
   ExpectOptionMendsClutterFrame(181, {2.2126612343786749, -0.0098035881167726213, 6.412258800389349 * kDeg},
                                 PerceptionOptions{}, without, 0.01);
+}
+
+// All three blocks in view at 3.1 m. The left block's own segment can pass for a box
+// hiding it (the occluder explanation), and without the floor band that reading wins by
+// 0.3 nats: the block is left out. Its sides' edges reach the floor, which a hanging
+// load's do not; with that evidence the complete assignment is best.
+TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
+  PerceptionOptions without;
+  without.floor_band_evidence = false;
+  ExpectOptionMendsClutterFrame(4, {3.1121098384147459, 0.14190441992078587, 3.3691152944426133 * kDeg},
+                                PerceptionOptions{}, without, -1.0, /*every_block_in_view=*/true);
 }
 
 TEST(RenderedFrames, RedDistractorBesideThePalletIsNotTakenForABlock) {

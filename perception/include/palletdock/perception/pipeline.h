@@ -35,7 +35,8 @@
 /// + log_missed_bevel per block side whose only edge is the flat face's end
 /// + log_missing_edge per assigned block side without an image edge
 /// + per assigned block's inner side, log P(deck edge found or not | block) - log P(. |
-///   clutter), and per occluder's side the same with P(. | load) (deck_band_evidence).
+///   clutter), per assigned block's side the same for the floor band, and per
+///   occluder's side both with P(. | load) (deck_band_evidence, floor_band_evidence).
 /// The first assigned segment's place is the pose itself: the estimator scores it
 /// against its prediction. Hypotheses are ranked by this log-likelihood plus, when a
 /// prior is given, the log-density of their pose under it; log_likelihood itself never
@@ -134,20 +135,30 @@ struct PerceptionOptions {
   bool stripe_end_features{true};
   double stripe_end_sigma_px{0.5};
   double log_missing_edge{-2.0};  ///< log P(no image edge at an assigned block's side)
+  /// Evidence of a horizontal band of the image at each side of an assigned block or an
+  /// occluder: a vertical edge is found there when the mean over the band's rows of
+  /// |d/du (G + B)| (Sobel / 8, DN) reaches band_edge_min within band_edge_half_window_px
+  /// of the side's column (the segment's end, moved by the image's drift of a vertical
+  /// edge), and is scored as log P(found or not | block or load) - log P(. | clutter),
+  /// with the rates below (measured, docs/perception.md).
+  double band_edge_min{5.0};
+  int band_edge_half_window_px{4};
   /// The deck's front board (block top to deck top) runs over the blocks: above a
-  /// block's inner side it shows no vertical edge, while a load hanging in front of the
-  /// pallet shows its sides' edges there. Per side, an edge is found when the mean over
-  /// the board's rows of |d/du (G + B)| (Sobel / 8, DN) reaches deck_edge_min within
-  /// deck_edge_half_window_px of the side's column. Rates of finding one (measured,
-  /// docs/perception.md): above a block's inner side, above a load's side, and above
-  /// a clutter segment's end. A block's side at the board's end (the outer blocks'
-  /// outer sides) carries no such evidence and is skipped.
+  /// block's inner side it shows no vertical edge, above a load hanging in front of the
+  /// pallet its sides' edges. A block's side at the board's end (the outer blocks' outer
+  /// sides) carries no such evidence and is skipped.
   bool deck_band_evidence{true};
-  double deck_edge_min{5.0};
-  int deck_edge_half_window_px{4};
   double deck_edge_rate_block{0.05};
   double deck_edge_rate_load{0.9};
   double deck_edge_rate_clutter{0.75};
+  /// The floor band (floor_band_bottom_m to floor_band_top_m above the floor, below any
+  /// hanging load's bottom): a block's sides reach the floor, a load's do not.
+  bool floor_band_evidence{true};
+  double floor_band_bottom_m{0.002};
+  double floor_band_top_m{0.016};
+  double floor_edge_rate_block{0.95};
+  double floor_edge_rate_load{0.4};
+  double floor_edge_rate_clutter{0.7};
   double edge_gate_px{1.5};       ///< an image edge is associated within this of its prediction
   /// Added in quadrature to the edge noise when an edge's residual scores its hypothesis.
   double edge_systematic_px{0.5};
