@@ -320,6 +320,9 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
           if (i >= 0 && i < static_cast<int>(so.observation.hypotheses.size()))
             labels.push_back(ChildLabel("", so.observation.hypotheses[static_cast<std::size_t>(i)].label,
                                         static_cast<std::size_t>(i)));
+        // A "missed" child ("-", the prediction kept) associates nothing: true whether or
+        // not the frame offered the true hypothesis.
+        labels.push_back("-");
         if (s.outcome == UpdateSummary::Outcome::kReinitialised) ++report.reinitialisations;
         if (s.outcome == UpdateSummary::Outcome::kInitialised || s.outcome == UpdateSummary::Outcome::kReinitialised)
           true_history = {labels};

@@ -35,9 +35,13 @@ double LogSumExp(const std::vector<double>& v) {
 }
 
 // The hypotheses' own log-probabilities (softmax of their log-likelihoods, or uniform).
-std::vector<double> HypothesisLogProbabilities(const Observation& o, bool use_likelihood) {
+// The log-probabilities of the observation's hypotheses, and last that of "none of
+// them" when `none` (the observation's none_log_likelihood) is given.
+std::vector<double> HypothesisLogProbabilities(const Observation& o, bool use_likelihood,
+                                               std::optional<double> none) {
   std::vector<double> lp(o.hypotheses.size());
   for (std::size_t j = 0; j < lp.size(); ++j) lp[j] = use_likelihood ? o.hypotheses[j].log_likelihood : 0.0;
+  if (none) lp.push_back(*none);
   const double lse = LogSumExp(lp);
   for (double& v : lp) v -= lse;
   return lp;
@@ -333,9 +337,17 @@ UpdateSummary Estimator::Update(const Observation& o) {
     return summary;
   }
 
-  const std::vector<double> log_p = HypothesisLogProbabilities(o, options_.use_hypothesis_likelihood);
+  // "None of the hypotheses true" from the observation itself, or from the fixed
+  // clutter probability.
+  const bool none_model = options_.use_none_likelihood && o.none_log_likelihood.has_value() &&
+                          options_.use_hypothesis_likelihood;
+  std::vector<double> log_p = HypothesisLogProbabilities(o, options_.use_hypothesis_likelihood,
+                                                         none_model ? o.none_log_likelihood : std::nullopt);
+  const double log_p_none = none_model ? log_p.back() : -std::numeric_limits<double>::infinity();
+  if (none_model) log_p.pop_back();
+  const bool none_likelier = none_model && log_p_none > *std::max_element(log_p.begin(), log_p.end());
   if (!initialised() || (next.belief.lost && options_.reinitialise_when_lost)) {
-    Initialise(o, log_p, &next);
+    Initialise(o, HypothesisLogProbabilities(o, options_.use_hypothesis_likelihood, std::nullopt), &next);
     summary.outcome = UpdateSummary::Outcome::kInitialised;
     summary.children = static_cast<int>(o.hypotheses.size());
     summary.message = "initialised from " + std::to_string(o.hypotheses.size()) + " hypotheses";
@@ -345,9 +357,13 @@ UpdateSummary Estimator::Update(const Observation& o) {
   }
 
   const double log_2pi = std::log(2.0 * std::numbers::pi);
+  const bool missed_child = none_model || options_.clutter_probability > 0.0;
   const double log_clutter =
-      options_.clutter_probability > 0.0 ? std::log(options_.clutter_probability * options_.clutter_density) : 0.0;
-  const double log_detect = std::log1p(-options_.clutter_probability);
+      none_model ? log_p_none + std::log(options_.clutter_density)
+                 : (options_.clutter_probability > 0.0
+                        ? std::log(options_.clutter_probability * options_.clutter_density)
+                        : 0.0);
+  const double log_detect = none_model ? 0.0 : std::log1p(-options_.clutter_probability);
   std::vector<MixtureComponent> children;
   std::vector<ConsiderCross> child_cross;
   std::vector<double> log_w;
@@ -422,7 +438,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
       child_cross.push_back(child_c);
       log_w.push_back(log_w_parent + log_detect - 0.5 * (d2 + log_det + 3.0 * log_2pi) + log_p[j]);
     }
-    if (options_.clutter_probability > 0.0) {
+    if (missed_child) {
       children.push_back({0.0, parent.gaussian, parent.label + "|-"});
       child_cross.push_back(C);
       log_w.push_back(log_w_parent + log_clutter);
@@ -434,7 +450,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
     summary.outcome = UpdateSummary::Outcome::kAllGated;
     summary.message = "every hypothesis (" + std::to_string(o.hypotheses.size()) + ") gated out (smallest d2 " +
                       FormatNumber(smallest_d2) + " > gate " + FormatNumber(gate_d2_) + ")";
-    if (o.status == ObservationStatus::kOk) ++next.gated_streak;
+    if (o.status == ObservationStatus::kOk && !none_likelier) ++next.gated_streak;
     if (options_.reinitialise_after_gated > 0 && next.gated_streak >= options_.reinitialise_after_gated &&
         next.gated_streak_moved) {
       const int streak = next.gated_streak;

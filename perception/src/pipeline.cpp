@@ -1136,6 +1136,15 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     const auto q = camera_.Triangulate({s.u_px, s.v_px});
     obs.points.push_back({s.u_px, s.v_px, *q});
   }
+  // None of them true: the best one's pose with no block seen.
+  {
+    Candidate none = fitted.front();
+    none.geometry = 0.0;
+    none.fit.log_size_prior = 0.0;
+    none.edges.clear();
+    std::fill(none.hypothesis.segment_of_block.begin(), none.hypothesis.segment_of_block.end(), -1);
+    obs.none_log_likelihood = log_likelihood(none);
+  }
   const PoseHypothesis& h0 = obs.hypotheses.front();
   std::string msg = std::to_string(obs.hypotheses.size()) + " hypotheses; best '" + h0.label + "' (" +
                     std::to_string(fitted.front().fit.samples_used) + " samples, " +
@@ -1143,8 +1152,11 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   if (obs.hypotheses.size() > 1) {
     const double lead = fitted[0].rank - fitted[1].rank;
     msg += ", ahead of '" + obs.hypotheses[1].label + "' by " + Fmt(lead, 1) + " nats" + (prior ? " with the prior" : "");
-    if (lead < options_.ambiguity_nats) return finish(ObservationStatus::kAmbiguous, msg);
   }
+  if (*obs.none_log_likelihood > h0.log_likelihood)
+    msg += "; no block seen is likelier, by " + Fmt(*obs.none_log_likelihood - h0.log_likelihood, 1) + " nats";
+  if (obs.hypotheses.size() > 1 && fitted[0].rank - fitted[1].rank < options_.ambiguity_nats)
+    return finish(ObservationStatus::kAmbiguous, msg);
   return finish(ObservationStatus::kOk, msg);
 }
 

@@ -171,6 +171,7 @@ void ValidateObservation(const v1::Observation& m, const ValidationContext& c, c
                          /*semidefinite_ok=*/true);
     }
   }
+  if (m.has_none_log_likelihood()) CheckFinite(m.none_log_likelihood(), f + ".none_log_likelihood");
   CheckTime(m.time_s(), c, f + ".time_s");
   CheckNonNegative(m.processing_time_s(), f + ".processing_time_s");
 }
@@ -415,6 +416,7 @@ v1::Observation ToProto(const Observation& o) {
   m.set_sequence(o.sequence);
   m.set_time_s(o.time_s);
   m.set_processing_time_s(o.processing_time_s);
+  if (o.none_log_likelihood) m.set_none_log_likelihood(*o.none_log_likelihood);
   return m;
 }
 
@@ -447,6 +449,7 @@ Observation FromProto(const v1::Observation& m) {
   o.sequence = m.sequence();
   o.time_s = m.time_s();
   o.processing_time_s = m.processing_time_s();
+  if (m.has_none_log_likelihood()) o.none_log_likelihood = m.none_log_likelihood();
   return o;
 }
 

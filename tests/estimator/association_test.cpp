@@ -116,5 +116,81 @@ TEST(Association, ClutterChildKeepsThePredictionAgainstAnImplausibleHypothesis) 
   EXPECT_EQ(c[1].label, "prior|R-M-L");
 }
 
+// The observation's own "none of them" alternative (none_log_likelihood) in place of
+// a fixed clutter probability: the hypothesis's and the missed child's probabilities
+// are the softmax of their log-likelihoods, the missed child's times clutter_density.
+TEST(Association, NoneLikelihoodWeighsTheMissedChildByTheObservationsOwnOdds) {
+  EstimatorOptions o;
+  o.systematic = SystematicNoise::kIgnore;
+  o.gate_probability = 1.0 - 1e-9;
+  o.clutter_density = 2.0;
+  o.reduction.prune_weight = 0.0;
+  o.reduction.merge_cost = 0.0;  // keep both children to read their weights
+  const Gaussian3 prior{{3.0, 0.0, 0.0}, Eigen::Vector3d(1e-4, 1e-4, 1e-4).asDiagonal()};
+  for (const double none_ll : {-5.0, 3.0}) {
+    Estimator est(o, prior);
+    Observation obs;
+    obs.status = ObservationStatus::kOk;
+    obs.hypotheses = {{{3.0, 0.02, 0.0}, Eigen::Matrix3d::Identity() * 1e-4, 1.0, "R-M-L", {}}};
+    obs.none_log_likelihood = none_ll;
+    est.Update(obs);
+    const auto& c = est.belief().mixture.components;
+    ASSERT_EQ(c.size(), 2u) << none_ll;
+    // d2 = 0.02^2 / 2e-4 = 2; P + R = 2e-4 I.
+    const double lse = std::log(std::exp(1.0) + std::exp(none_ll));
+    const double l_h = (1.0 - lse) - 0.5 * (2.0 + std::log(8e-12) + 3.0 * std::log(2.0 * M_PI));
+    const double l_m = (none_ll - lse) + std::log(2.0);
+    const double w_missed = 1.0 / (1.0 + std::exp(l_h - l_m));
+    for (const MixtureComponent& k : c) {
+      if (k.label == "prior|-") {
+        EXPECT_NEAR(k.weight, w_missed, 1e-12) << none_ll;
+        EXPECT_EQ(k.gaussian.mean, prior.mean);
+      } else {
+        EXPECT_EQ(k.label, "prior|R-M-L");
+        EXPECT_NEAR(k.weight, 1.0 - w_missed, 1e-12) << none_ll;
+      }
+    }
+  }
+  // Without the alternative (and no clutter probability) no missed child is spawned.
+  Estimator est(o, prior);
+  Observation obs;
+  obs.status = ObservationStatus::kOk;
+  obs.hypotheses = {{{3.0, 0.02, 0.0}, Eigen::Matrix3d::Identity() * 1e-4, 1.0, "R-M-L", {}}};
+  est.Update(obs);
+  ASSERT_EQ(est.belief().mixture.components.size(), 1u);
+  EXPECT_EQ(est.belief().mixture.components[0].label, "prior|R-M-L");
+}
+
+// Frames gated out at two postures reinitialise the track (reinitialise_after_gated),
+// unless each says that no block is seen is likelier than its hypotheses: a frame that
+// sees only clutter is no evidence that the track is wrong.
+TEST(Association, GatedFramesThatSeeNoBlockDoNotRestartTheTrack) {
+  EstimatorOptions o;
+  o.systematic = SystematicNoise::kIgnore;
+  const Gaussian3 prior{{3.0, 0.0, 0.0}, Eigen::Vector3d(1e-4, 1e-4, 1e-4).asDiagonal()};
+  for (const double none_ll : {-20.0, 5.0}) {
+    Estimator est(o, prior);
+    UpdateSummary last;
+    for (int k = 0; k < 2; ++k) {
+      // A move between the two frames: two postures.
+      est.Predict(Control{0.1, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-8, 1.0);
+      Observation obs;
+      obs.time_s = 1.0 + k;
+      obs.status = ObservationStatus::kOk;
+      obs.hypotheses = {{{2.9, 0.35, 0.0}, Eigen::Matrix3d::Identity() * 1e-4, 0.0, "R-M-L", {}}};
+      obs.none_log_likelihood = none_ll;
+      last = est.Update(obs);
+      if (k == 0) EXPECT_EQ(last.outcome, UpdateSummary::Outcome::kAllGated) << none_ll;
+    }
+    if (none_ll < 0.0) {
+      EXPECT_EQ(last.outcome, UpdateSummary::Outcome::kReinitialised) << last.message;
+      EXPECT_NEAR(est.belief().mixture.components[0].gaussian.mean.y(), 0.35, 1e-12);
+    } else {
+      EXPECT_EQ(last.outcome, UpdateSummary::Outcome::kAllGated) << last.message;
+      EXPECT_NEAR(est.belief().mixture.components[0].gaussian.mean.y(), 0.0, 1e-12);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace palletdock::estimator

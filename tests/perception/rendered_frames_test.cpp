@@ -402,6 +402,52 @@ TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
                                 PerceptionOptions{}, without, -1.0, /*every_block_in_view=*/true);
 }
 
+// "None of the hypotheses true" (no block seen, each block in view hidden) on the
+// hypotheses' scale. Measured on 300 frames each (1-4 m, prior 3 cm / 2 deg): in the
+// default scenario every best hypothesis was true and led it by 20 nats or more; in the
+// clutter scenario it led 7 of the 46 frames whose best hypothesis was not true, and 5
+// of the 254 whose best was. Here a clutter frame (scene 7024) whose boxes hide the
+// stripe on the outer blocks and whose middle block's face is not found: every
+// hypothesis puts the pallet 0.15-0.37 m off, and no block seen is the likelier reading.
+TEST(RenderedFrames, WhenOnlyLoadsAreReadNoBlockSeenIsLikelier) {
+  Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
+  s.sensor_noise.calibration_error = false;
+  const int k = 24;
+  const Pose2 truth{1.9789436732807832, -0.085311123355319832, 6.6588890604882884 * kDeg};
+  const sim::Scene scene(s, 7000 + k);
+  const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 9000 + k), s.render);
+  const sim::RenderedFrame f = renderer.Render(truth, 5000 + k);
+  Gaussian3 prior;
+  prior.mean = truth.Vector();
+  prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
+  const Perception perception(s.camera, s.pallet, s.sensor_noise);
+  PerceptionDetails d;
+  const Observation o = perception.Process(f.image, prior, &d);
+  ASSERT_TRUE(o.HasPose()) << o.message;
+  ASSERT_TRUE(o.none_log_likelihood.has_value());
+  for (const PoseHypothesis& h : o.hypotheses) {
+    EXPECT_FALSE(AssignmentIsTrue(h, d, f.truth)) << h.label;
+    EXPECT_GT(std::hypot(h.X_VP.x - truth.x, h.X_VP.y - truth.y), 0.1) << h.label;
+    EXPECT_GT(*o.none_log_likelihood, h.log_likelihood) << h.label;
+  }
+  EXPECT_NE(o.message.find("no block seen is likelier"), std::string::npos) << o.message;
+}
+
+TEST(RenderedFrames, WithEveryBlockInViewNoBlockSeenIsFarLessLikely) {
+  Rig rig(Default());
+  int frames = 0;
+  for (const double range : {1.0, 2.0, 3.0, 4.0}) {
+    const Pose2 truth{range, 0.05, 5.0 * kDeg};
+    const sim::RenderedFrame f = rig.renderer.Render(truth, 40 + frames);
+    const Observation o = rig.perception.Process(f.image);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    ASSERT_TRUE(o.none_log_likelihood.has_value());
+    // 20 nats or more in each of 300 frames measured (above).
+    EXPECT_LT(*o.none_log_likelihood, o.hypotheses.front().log_likelihood - 10.0) << "range " << range;
+    ++frames;
+  }
+}
+
 TEST(RenderedFrames, RedDistractorBesideThePalletIsNotTakenForABlock) {
   Rig rig(Default());
   const Pose2 truth{2.5, 0.0, 0.0};

@@ -116,6 +116,18 @@ TEST(Codec, ObservationRoundTripsExactly) {
   EXPECT_FALSE(r.hypotheses[0].size_sensitivity.has_value());
   ASSERT_TRUE(r.hypotheses[1].size_sensitivity.has_value());
   EXPECT_EQ(*r.hypotheses[1].size_sensitivity, *o.hypotheses[1].size_sensitivity);
+  EXPECT_FALSE(r.none_log_likelihood.has_value());  // absent stays absent
+  Observation with_none = o;
+  with_none.none_log_likelihood = -3.75;
+  const Observation rn = RoundTrip(with_none);
+  ASSERT_TRUE(rn.none_log_likelihood.has_value());
+  EXPECT_EQ(*rn.none_log_likelihood, -3.75);
+}
+
+TEST(Codec, NoneLogLikelihoodNotFiniteIsNamed) {
+  v1::Envelope e = Wrap("t", AnObservation());
+  e.mutable_observation()->set_none_log_likelihood(std::nan(""));
+  ExpectRejected(e, "observation.none_log_likelihood", "nan");
 }
 
 TEST(Codec, CalibrationSensitivityOfWrongSizeOrNotFiniteIsNamed) {

@@ -223,8 +223,9 @@ struct ConsistencyReport {
 /// ControlCovariance(execution_noise, u)) and an odometry reading with error ~ N(0,
 /// ControlCovariance(odometry_noise, u)) given to Predict with that Q_u.
 /// The true association history is "prior" followed by the label of each frame's true
-/// hypothesis (any of true_hypotheses when given); it holds the top at the end when the
-/// top component's label is such a history.
+/// hypothesis (any of true_hypotheses when given) or "-" (a "missed" child's: the
+/// prediction kept, nothing associated); it holds the top at the end when the top
+/// component's label is such a history.
 /// @throws ValidationError if the options or the scenario are invalid.
 ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOptions& estimator_options,
                                  const ConsistencyOptions& options, ObservationSource& source);

@@ -68,6 +68,14 @@ struct EstimatorOptions {
   /// clutter_density against (1 - clutter_probability) * likelihood for the others.
   double clutter_probability{0.0};
   double clutter_density{1.0};  ///< density of a false pose measurement, 1/(m^2 rad)
+  /// When an observation reports none_log_likelihood (none of its hypotheses true: no
+  /// block seen), the hypotheses' probabilities are normalised together with that
+  /// alternative, and each component spawns a "missed" child (label suffix "|-") that
+  /// keeps its prediction, weighted by the alternative's probability times
+  /// clutter_density (in place of clutter_probability). An observation in which the
+  /// alternative is likelier than every hypothesis does not count towards
+  /// reinitialise_after_gated.
+  bool use_none_likelihood{true};
   /// A lost track is flagged after this many consecutive frames that did not update
   /// (no pallet in view, or every hypothesis gated out).
   int max_consecutive_misses{5};

@@ -72,6 +72,12 @@ struct Observation {
   ObservationStatus status{ObservationStatus::kNoPalletInView};
   std::string message{};
   std::vector<PoseHypothesis> hypotheses{};  ///< best first
+  /// The log-likelihood, on the hypotheses' scale, that none of them is true: no block
+  /// is seen, each block in view hidden (behind a nearer surface, an occluder, or
+  /// unseen) at the best hypothesis's pose. The estimator weighs it against the
+  /// hypotheses (EstimatorOptions::use_none_likelihood). Absent when the producer did
+  /// not compute it.
+  std::optional<double> none_log_likelihood{};
   std::vector<LaserPoint> points{};
   double processing_time_s{0.0};
 
