@@ -325,15 +325,30 @@ TEST(RenderedFrames, OneBlockOccludedLeavesItUnassignedAndThePoseGood) {
   EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25);
 }
 
-// A clutter scene (scenario seed 7124) whose load boxes hang below the deck in front of
-// the left and middle blocks, a few centimetres ahead of their faces and about as wide
-// as the middle block. Scored as clutter placed anywhere, the box before the middle
-// block has only "it is the block" to explain it, and that one-block hypothesis wins,
-// 62 mm deep. Scored as the occluder of the blocks it covers (log_occluder_prior), the
-// box leaves the right block's true hypothesis best. (Scene 7057, where this was found,
-// is read right without the occluder too since the side faces' far ends are set aside.)
-// A clutter frame (scene, camera and noise seeds k + 7000, 9000, 5000) at `truth`, with a
-// prior ROI about it: with `with` the best hypothesis is the true association at a pose
+// A clutter frame (scene, camera and noise seeds k + 7000, 9000, 5000) at `truth`, the
+// calibration error off, with a prior ROI of 3 cm / 2 deg about the truth.
+struct ClutterFrame {
+  ClutterFrame(int k, const Pose2& truth)
+      : scenario(Load()),
+        scene(scenario, 7000 + k),
+        renderer(scene, sim::DrawTrueCamera(scenario.camera, scenario.sensor_noise, 9000 + k), scenario.render),
+        frame(renderer.Render(truth, 5000 + k)) {
+    prior.mean = truth.Vector();
+    prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
+  }
+  static Scenario Load() {
+    Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
+    s.sensor_noise.calibration_error = false;
+    return s;
+  }
+  Scenario scenario;
+  sim::Scene scene;
+  sim::Renderer renderer;
+  sim::RenderedFrame frame;
+  Gaussian3 prior;
+};
+
+// ClutterFrame(k, truth): with `with` the best hypothesis is the true association at a pose
 // consistent with its covariance; with `without` it is wrong and, when min_dx_m >= 0,
 // off by more than min_dx_m in x (the case the option guards against). True: each
 // block taken gets its own segment, and with every_block_in_view no block in view is
@@ -344,14 +359,10 @@ void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOp
   auto is_true = [&](const PoseHypothesis& h, const PerceptionDetails& d, const sim::FrameTruth& t) {
     return mission::TrueAssociation(h, d, t, /*allow_missed_blocks=*/!every_block_in_view);
   };
-  Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
-  s.sensor_noise.calibration_error = false;
-  const sim::Scene scene(s, 7000 + k);
-  const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 9000 + k), s.render);
-  const sim::RenderedFrame f = renderer.Render(truth, 5000 + k);
-  Gaussian3 prior;
-  prior.mean = truth.Vector();
-  prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
+  const ClutterFrame c(k, truth);
+  const Scenario& s = c.scenario;
+  const sim::RenderedFrame& f = c.frame;
+  const Gaussian3& prior = c.prior;
   for (const bool on : {true, false}) {
     const Perception perception(s.camera, s.pallet, s.sensor_noise, on ? with : without);
     PerceptionDetails d;
@@ -410,19 +421,12 @@ TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
 // stripe on the outer blocks and whose middle block's face is not found: every
 // hypothesis puts the pallet 0.15-0.37 m off, and no block seen is the likelier reading.
 TEST(RenderedFrames, WhenOnlyLoadsAreReadNoBlockSeenIsLikelier) {
-  Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
-  s.sensor_noise.calibration_error = false;
-  const int k = 24;
   const Pose2 truth{1.9789436732807832, -0.085311123355319832, 6.6588890604882884 * kDeg};
-  const sim::Scene scene(s, 7000 + k);
-  const sim::Renderer renderer(scene, sim::DrawTrueCamera(s.camera, s.sensor_noise, 9000 + k), s.render);
-  const sim::RenderedFrame f = renderer.Render(truth, 5000 + k);
-  Gaussian3 prior;
-  prior.mean = truth.Vector();
-  prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
-  const Perception perception(s.camera, s.pallet, s.sensor_noise);
+  const ClutterFrame c(24, truth);
+  const sim::RenderedFrame& f = c.frame;
+  const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise);
   PerceptionDetails d;
-  const Observation o = perception.Process(f.image, prior, &d);
+  const Observation o = perception.Process(f.image, c.prior, &d);
   ASSERT_TRUE(o.HasPose()) << o.message;
   ASSERT_TRUE(o.none_log_likelihood.has_value());
   for (const PoseHypothesis& h : o.hypotheses) {
