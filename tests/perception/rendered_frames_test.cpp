@@ -416,13 +416,14 @@ TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
 // "None of the hypotheses true" (no block seen, each block in view hidden) on the
 // hypotheses' scale. Measured on 300 frames each (1-4 m, prior 3 cm / 2 deg): in the
 // default scenario every best hypothesis was true and led it by 20 nats or more; in the
-// clutter scenario it led 7 of the 46 frames whose best hypothesis was not true, and 5
-// of the 254 whose best was. Here a clutter frame (scene 7024) whose boxes hide the
-// stripe on the outer blocks and whose middle block's face is not found: every
-// hypothesis puts the pallet 0.15-0.37 m off, and no block seen is the likelier reading.
+// clutter scenario it led 6 of the 42 frames whose best hypothesis was not true, and 6
+// of the 258 whose best was. Here a clutter frame (scene 7141) at 1.06 m: the right
+// block is cut by the image's side and the middle one hidden by loads but for 4
+// columns, so no block is in view; both hypotheses take a load for the middle block,
+// 0.16 and 0.33 m off, and no block seen is the likelier reading.
 TEST(RenderedFrames, WhenOnlyLoadsAreReadNoBlockSeenIsLikelier) {
-  const Pose2 truth{1.9789436732807832, -0.085311123355319832, 6.6588890604882884 * kDeg};
-  const ClutterFrame c(24, truth);
+  const Pose2 truth{1.0562729093594196, -0.10711478630004916, -7.3025125806332625 * kDeg};
+  const ClutterFrame c(141, truth);
   const sim::RenderedFrame& f = c.frame;
   const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise);
   PerceptionDetails d;

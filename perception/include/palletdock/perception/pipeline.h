@@ -162,7 +162,7 @@ struct PerceptionOptions {
   double edge_gate_px{1.5};       ///< an image edge is associated within this of its prediction
   /// Added in quadrature to the edge noise when an edge's residual scores its hypothesis.
   double edge_systematic_px{0.5};
-  int max_hypotheses{6};          ///< fitted association hypotheses (before bevel variants)
+  int max_hypotheses{8};          ///< fitted association hypotheses (before bevel variants)
   double plausible_nats{30.0};    ///< hypotheses further below the best are not fitted
   double ambiguity_nats{2.3};     ///< best less than this above the second: ambiguous
   FrontFitOptions fit{};
