@@ -34,9 +34,9 @@ double LogSumExp(const std::vector<double>& v) {
   return m + std::log(s);
 }
 
-// The hypotheses' own log-probabilities (softmax of their log-likelihoods, or uniform).
-// The log-probabilities of the observation's hypotheses, and last that of "none of
-// them" when `none` (the observation's none_log_likelihood) is given.
+// The hypotheses' own log-probabilities (softmax of their log-likelihoods, or uniform),
+// and last that of "none of them" when `none` (the observation's none_log_likelihood)
+// is given, normalised with them.
 std::vector<double> HypothesisLogProbabilities(const Observation& o, bool use_likelihood,
                                                std::optional<double> none) {
   std::vector<double> lp(o.hypotheses.size());
@@ -55,6 +55,7 @@ void ValidateObservation(const Observation& o, double belief_time_s) {
   if (o.status == ObservationStatus::kOk && o.hypotheses.empty())
     throw ValidationError("observation.hypotheses", "empty although the status is ok");
   if (!o.HasPose()) return;
+  if (o.none_log_likelihood) ValidateFinite(*o.none_log_likelihood, "observation.none_log_likelihood");
   for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
     const PoseHypothesis& h = o.hypotheses[j];
     const std::string f = "observation.hypotheses[" + std::to_string(j) + "]";

@@ -130,6 +130,12 @@ TEST_F(BadInput, NaNLogLikelihoodIsRejected) {
   ExpectRejected([&] { est_.Update(o); }, "observation.hypotheses[0].log_likelihood: not finite (nan)");
 }
 
+TEST_F(BadInput, NaNNoneLogLikelihoodIsRejected) {
+  Observation o = Good(3.0);
+  o.none_log_likelihood = kNaN;
+  ExpectRejected([&] { est_.Update(o); }, "observation.none_log_likelihood: not finite (nan)");
+}
+
 TEST_F(BadInput, EmptyObservationWithStatusOkIsRejected) {
   Observation o = Good(3.0);
   o.hypotheses.clear();

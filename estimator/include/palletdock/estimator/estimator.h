@@ -140,8 +140,8 @@ class Estimator {
   /// Fuses one frame's observation (already predicted to its time).
   /// @throws ValidationError (fields `observation.*`) if its time is not finite or earlier
   /// than the belief's, status ok with no hypothesis, or a hypothesis has a non-finite
-  /// pose or log-likelihood or a covariance that is not positive definite; the
-  /// estimator is then unchanged.
+  /// pose or log-likelihood or a covariance that is not positive definite, or its
+  /// none_log_likelihood is not finite; the estimator is then unchanged.
   UpdateSummary Update(const Observation& observation);
 
   const Belief& belief() const { return state_.belief; }
