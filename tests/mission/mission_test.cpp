@@ -40,8 +40,9 @@ TEST(Mission, ClutterTrialWhoseFirstLookSeesOnlyLoadsDoesNotDockABlockOff) {
   // Clutter study trial 13 (seed 14): at 3.9 m the first frame's hypotheses are loads
   // and block faces cut by them, the best one putting the pallet 0.34 m to the side.
   // Taken as the belief, it docked 0.32 m off. Perception's "no block seen" reading is
-  // likelier than any of them, and the estimator's missed child keeps the prior; no
-  // later frame shows a block either, so the mission gives up instead of docking.
+  // likelier than the best-ranked of them, and the estimator's missed child keeps the
+  // prior; no later frame shows a block either, so the mission gives up instead of
+  // docking.
   const Scenario sc = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
   const MissionResult r = RunMission(sc, 14, MissionOptions{});
   ASSERT_FALSE(r.steps.empty());
