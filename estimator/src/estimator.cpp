@@ -118,6 +118,8 @@ bool EstimatorOptions::IsValid(std::string* error) const {
     os << "max_consecutive_misses: must be >= 1 (" << max_consecutive_misses << ")";
   else if (reinitialise_after_gated < 0)
     os << "reinitialise_after_gated: must be >= 0 (" << reinitialise_after_gated << ")";
+  else if (!(std::isfinite(reinitialise_prior_inflation) && reinitialise_prior_inflation >= 0.0))
+    os << "reinitialise_prior_inflation: must be finite and >= 0 (" << reinitialise_prior_inflation << ")";
   else if (systematic != SystematicNoise::kIgnore && systematic != SystematicNoise::kWhite &&
            systematic != SystematicNoise::kConsider)
     os << "systematic: unknown treatment (" << static_cast<int>(systematic) << ")";
@@ -455,7 +457,20 @@ UpdateSummary Estimator::Update(const Observation& o) {
     if (options_.reinitialise_after_gated > 0 && next.gated_streak >= options_.reinitialise_after_gated &&
         next.gated_streak_moved) {
       const int streak = next.gated_streak;
-      Initialise(o, log_p, &next);
+      // Where the track was still says where the pallet can be: each hypothesis is
+      // weighed by its density under the track's moment-matched Gaussian with the
+      // covariance inflated (several sigma off is what the restart is for; a reading
+      // a block spacing away from a track of millimetres is not).
+      std::vector<double> log_q = log_p;
+      if (options_.reinitialise_prior_inflation > 0.0) {
+        const Gaussian3 track = next.belief.mixture.MomentMatched();
+        const double k2 = options_.reinitialise_prior_inflation * options_.reinitialise_prior_inflation;
+        for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
+          const Gaussian3 g{track.mean, Symmetric(k2 * track.covariance + o.hypotheses[j].covariance)};
+          log_q[j] += g.LogDensity(o.hypotheses[j].X_VP.Vector());
+        }
+      }
+      Initialise(o, log_q, &next);
       summary.outcome = UpdateSummary::Outcome::kReinitialised;
       summary.children = static_cast<int>(o.hypotheses.size());
       summary.message += "; " + std::to_string(streak) + " observations in a row: reinitialised from " +

@@ -192,5 +192,46 @@ TEST(Association, GatedFramesThatSeeNoBlockDoNotRestartTheTrack) {
   }
 }
 
+// A restart after frames gated out at two postures weighs each hypothesis by its own
+// log-likelihood and by its density under the track with its std multiplied by
+// reinitialise_prior_inflation (10): a reading 8 cm from a track of 1 cm std is taken
+// over one a block spacing away that perception itself prefers by 3 nats.
+TEST(Association, RestartWeighsTheHypothesesByWhereTheTrackWas) {
+  EstimatorOptions o;
+  o.systematic = SystematicNoise::kIgnore;
+  o.reduction.prune_weight = 0.0;
+  o.reduction.merge_cost = 0.0;
+  const Eigen::Matrix3d R = Eigen::Vector3d(1e-4, 1e-4, 1e-4).asDiagonal();
+  const Gaussian3 prior{{3.0, 0.0, 0.0}, R};
+  Estimator est(o, prior);
+  Observation obs;
+  obs.status = ObservationStatus::kOk;
+  for (int k = 0; k < 2; ++k) {
+    est.Predict(Control{0.1, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-8, 1.0);
+    const Gaussian3 track = est.belief().mixture.MomentMatched();
+    obs.time_s = 1.0 + k;
+    obs.hypotheses = {{{track.mean.x(), 0.08, 0.0}, R, 0.0, "R-M-L", {}},
+                      {{track.mean.x(), 0.35, 0.0}, R, 3.0, "M-L-x", {}}};
+    const UpdateSummary u = est.Update(obs);
+    if (k == 0) {
+      EXPECT_EQ(u.outcome, UpdateSummary::Outcome::kAllGated) << u.message;
+      continue;
+    }
+    ASSERT_EQ(u.outcome, UpdateSummary::Outcome::kReinitialised) << u.message;
+    // log q_j = ll_j + log N(z_j; track mean, 100 P + R_j), normalised.
+    double lq[2];
+    for (int j = 0; j < 2; ++j) {
+      const Gaussian3 g{track.mean, 100.0 * track.covariance + R};
+      lq[j] = obs.hypotheses[j].log_likelihood + g.LogDensity(obs.hypotheses[j].X_VP.Vector());
+    }
+    const double w_near = 1.0 / (1.0 + std::exp(lq[1] - lq[0]));
+    double got_near = 0.0;
+    for (const MixtureComponent& c : est.belief().mixture.components)
+      if (c.label == "R-M-L") got_near = c.weight;
+    EXPECT_NEAR(got_near, w_near, 1e-9);
+    EXPECT_GT(got_near, 0.9);
+  }
+}
+
 }  // namespace
 }  // namespace palletdock::estimator

@@ -88,6 +88,13 @@ struct EstimatorOptions {
   /// several sigma off, docs/estimator.md). A misreading of the scene repeats at one
   /// posture, so frames from one posture alone do not count. 0: never.
   int reinitialise_after_gated{2};
+  /// At such a restart each hypothesis is also weighed by its density under the track's
+  /// moment-matched Gaussian with its std multiplied by this (and the hypothesis's own
+  /// covariance added): a track several sigma off is restarted where the frames are,
+  /// but a reading a block spacing away from a track of millimetres (a block read as
+  /// another, loads read as blocks) does not take it over. 0: the observation's
+  /// hypotheses alone.
+  double reinitialise_prior_inflation{10.0};
   SystematicNoise systematic{SystematicNoise::kConsider};
   /// Extra process noise added per second of prediction, diagonal (m^2/s, m^2/s, rad^2/s).
   Eigen::Vector3d process_noise_per_s{Eigen::Vector3d::Zero()};
