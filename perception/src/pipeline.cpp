@@ -84,6 +84,17 @@ void PerceptionOptions::Validate(const std::string& name) const {
                           "must be > min_segment_m (" + std::to_string(max_segment_m) + " <= " + std::to_string(min_segment_m) + ")");
   if (!(amplitude_jump > 1.0))
     throw ValidationError(name + ".amplitude_jump", "must be > 1 (" + std::to_string(amplitude_jump) + ")");
+  for (const auto& [field, rate] : {std::pair{"colour_outlier_rate", colour_outlier_rate},
+                                    std::pair{"reflectance_outlier_rate", reflectance_outlier_rate}})
+    if (!(rate > 0.0 && rate < 1.0))
+      throw ValidationError(name + "." + field, "must be in (0, 1) (" + std::to_string(rate) + ")");
+  positive("colour_sigma", colour_sigma);
+  positive("colour_clutter_sigma", colour_clutter_sigma);
+  positive("reflectance_sigma", reflectance_sigma);
+  positive("reflectance_clutter_sigma", reflectance_clutter_sigma);
+  if (colour_stripe_clearance_px < 1 || colour_stripe_clearance_px > 20)
+    throw ValidationError(name + ".colour_stripe_clearance_px",
+                          "must be in 1..20 (" + std::to_string(colour_stripe_clearance_px) + ")");
   positive("band_edge_min", band_edge_min);
   if (band_edge_half_window_px < 1 || band_edge_half_window_px > 10)
     throw ValidationError(name + ".band_edge_half_window_px",
@@ -536,6 +547,110 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       load_band_evidence[k] += deck_evidence(det.points_V[i], u, options_.deck_edge_rate_load) +
                                floor_evidence(det.points_V[i], u, options_.floor_edge_rate_load);
   }
+  // Per candidate segment, its appearance (PerceptionOptions::appearance_evidence).
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  struct Appearance {
+    double reflectance{kNaN}, reflectance_sigma{kNaN};  // log(ridge height x range)
+    double log_bg{kNaN}, log_rg{kNaN};                  // the face's ambient colour
+  };
+  std::vector<Appearance> appearance(det.segments.size());
+  if (options_.appearance_evidence) {
+    const double face_top = pallet_.block_height_m - cp.laser_height_m - 0.002;
+    const int stripe_clear_px = options_.colour_stripe_clearance_px;
+    const Eigen::Vector2d unit_V(cp.mount_x_m, cp.mount_y_m);
+    auto red = [&](int u, int v) { return static_cast<double>(bgr.ptr<std::uint8_t>(v)[3 * u + 2]); };
+    auto median = [](std::vector<double>* v) {
+      std::nth_element(v->begin(), v->begin() + static_cast<std::ptrdiff_t>(v->size() / 2), v->end());
+      return (*v)[v->size() / 2];
+    };
+    const int gap = options_.peaks.ridge_gap_px;
+    for (int k : cand) {
+      const Segment& sk = det.segments[k];
+      std::vector<double> refl, bg, rg;
+      for (int i = sk.first; i <= sk.last; ++i) {
+        const StripePeak& pk = det.peaks[static_cast<std::size_t>(i)];
+        const Eigen::Vector2d& q = det.points_V[static_cast<std::size_t>(i)];
+        if (!q.allFinite()) continue;
+        const int u = static_cast<int>(std::lround(pk.u_px)), v = static_cast<int>(std::lround(pk.v_px));
+        if (u < 0 || u >= bgr.cols || v - gap < 0 || v + gap >= bgr.rows) continue;
+        const double f = red(u, v);
+        if (!pk.saturated && f < 250.0) {
+          const double ridge = f - std::max(red(u, v - gap), red(u, v + gap));
+          if (ridge > 1.0) refl.push_back(std::log(ridge * (q - unit_V).norm()));
+        }
+        const auto top = camera_.ProjectAbovePlane(q, face_top);
+        if (!top) continue;
+        for (int row = std::max(0, static_cast<int>(std::lround(top->y()))); row <= v - stripe_clear_px; ++row) {
+          const auto* px = bgr.ptr<std::uint8_t>(row) + 3 * u;
+          if (px[1] < 8) continue;
+          bg.push_back(std::log((px[0] + 0.5) / (px[1] + 0.5)));
+          rg.push_back(std::log((px[2] + 0.5) / (px[1] + 0.5)));
+        }
+      }
+      Appearance& a = appearance[static_cast<std::size_t>(k)];
+      if (refl.size() >= 5) {
+        a.reflectance = median(&refl);
+        double ss = 0.0;
+        for (double x : refl) ss += (x - a.reflectance) * (x - a.reflectance);
+        // the samples' scatter (speckle), correlated over neighbouring columns: about
+        // two columns per independent sample; plus the floor
+        const double sample_sd = std::sqrt(ss / static_cast<double>(refl.size() - 1));
+        a.reflectance_sigma = std::hypot(options_.reflectance_sigma, sample_sd * std::sqrt(2.0 / refl.size()));
+      }
+      if (bg.size() >= 5) {
+        a.log_bg = median(&bg);
+        a.log_rg = median(&rg);
+      }
+    }
+  }
+  // The appearance evidence of a hypothesis's assigned segments: per feature, the
+  // segments' medoid (the one nearest all others) is the pallet's reference, and each
+  // other segment's difference from it is scored, k - 1 contrasts for k segments.
+  auto appearance_evidence = [&](const std::vector<int>& seg_of_block) {
+    if (!options_.appearance_evidence) return 0.0;
+    // One feature (a vector) of the assigned segments that have it: the medoid is the
+    // reference; each other's difference d, with per-component std s (the two
+    // segments' in quadrature), is scored as (1 - eps) N(d; s) + eps N(d; s_c) against
+    // N(d; s_c).
+    auto feature = [&](auto value, double eps, double clutter_sigma) {
+      std::vector<std::pair<Eigen::Vector2d, Eigen::Vector2d>> v;  // value, std (unused components 0)
+      for (int k : seg_of_block) {
+        if (k < 0) continue;
+        const auto x = value(appearance[static_cast<std::size_t>(k)]);
+        if (x.first.allFinite()) v.push_back(x);
+      }
+      if (v.size() < 2) return 0.0;
+      std::size_t ref = 0;
+      double best = std::numeric_limits<double>::infinity();
+      for (std::size_t i = 0; i < v.size(); ++i) {
+        double d = 0.0;
+        for (const auto& w : v) d += (w.first - v[i].first).norm();
+        if (d < best) best = d, ref = i;
+      }
+      double sum = 0.0;
+      for (std::size_t i = 0; i < v.size(); ++i) {
+        if (i == ref) continue;
+        double lb = std::log1p(-eps), lc = 0.0;
+        for (int m = 0; m < 2; ++m) {
+          if (!(v[i].second[m] > 0.0)) continue;
+          const double r = v[i].first[m] - v[ref].first[m];
+          lb += log_normal(r, std::hypot(v[i].second[m], v[ref].second[m]));
+          lc += log_normal(r, clutter_sigma);
+        }
+        const double lo = std::log(eps) + lc;
+        sum += std::max(lb, lo) + std::log1p(std::exp(-std::abs(lb - lo))) - lc;
+      }
+      return sum;
+    };
+    const double cs = options_.colour_sigma;
+    return feature(
+               [](const Appearance& a) {
+                 return std::pair{Eigen::Vector2d(a.reflectance, 0.0), Eigen::Vector2d(a.reflectance_sigma, 0.0)};
+               },
+               options_.reflectance_outlier_rate, options_.reflectance_clutter_sigma) +
+           feature([&](const Appearance& a) { return std::pair{Eigen::Vector2d(a.log_bg, a.log_rg), Eigen::Vector2d(cs, cs)}; },
+                   options_.colour_outlier_rate, options_.colour_clutter_sigma);
+  };
   // The assigned segments' lines (each one's offset at its centroid and slope, with
   // their variances plus half the systematic terms each) about one common front line
   // x = a + b y: the log-density of the others given the first (flat prior on a, b),
@@ -722,6 +837,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         ll += floor_evidence(p_V, u_end, options_.floor_edge_rate_block);
       }
     }
+    ll += appearance_evidence(c.hypothesis.segment_of_block);
     const Pose2 X_PV = Inverse(c.fit.X_VP);
     std::vector<bool> used_occluders(det.segments.size(), false);
     for (int j = 0; j < n_blocks; ++j) {

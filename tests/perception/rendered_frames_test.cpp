@@ -396,10 +396,24 @@ TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
 // evidence the left block alone is the answer; without it the box is taken for the
 // middle block and the pose is 2 cm off.
 TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
-  PerceptionOptions without;
+  PerceptionOptions with;
+  with.appearance_evidence = false;  // the deck's board alone (appearance mends this frame too, below)
+  PerceptionOptions without = with;
   without.deck_band_evidence = false;
   ExpectOptionMendsClutterFrame(181, {2.2126612343786749, -0.0098035881167726213, 6.412258800389349 * kDeg},
-                                PerceptionOptions{}, without, 0.01);
+                                with, without, 0.01);
+}
+
+// The same frame without the deck's board: the box before the middle block is darker
+// under the laser than the left block's face and of another colour, and with the
+// appearance evidence the left block alone is again the answer.
+TEST(RenderedFrames, LoadsAppearanceTellsItFromABlock) {
+  PerceptionOptions with;
+  with.deck_band_evidence = false;
+  PerceptionOptions without = with;
+  without.appearance_evidence = false;
+  ExpectOptionMendsClutterFrame(181, {2.2126612343786749, -0.0098035881167726213, 6.412258800389349 * kDeg},
+                                with, without, 0.01);
 }
 
 // All three blocks in view at 3.1 m. The left block's own segment can pass for a box
@@ -407,17 +421,19 @@ TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
 // 0.3 nats: the block is left out. Its sides' edges reach the floor, which a hanging
 // load's do not; with that evidence the complete assignment is best.
 TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
-  PerceptionOptions without;
+  PerceptionOptions with;
+  with.appearance_evidence = false;  // the floor band alone (appearance mends this frame too)
+  PerceptionOptions without = with;
   without.floor_band_evidence = false;
   ExpectOptionMendsClutterFrame(4, {3.1121098384147459, 0.14190441992078587, 3.3691152944426133 * kDeg},
-                                PerceptionOptions{}, without, -1.0, /*every_block_in_view=*/true);
+                                with, without, -1.0, /*every_block_in_view=*/true);
 }
 
 // "None of the hypotheses true" (no block seen, each block in view hidden) on the
 // hypotheses' scale. Measured on 300 frames each (1-4 m, prior 3 cm / 2 deg): in the
 // default scenario every best hypothesis was true and led it by 20 nats or more; in the
-// clutter scenario it led 6 of the 42 frames whose best hypothesis was not true, and 6
-// of the 258 whose best was. Here a clutter frame (scene 7141) at 1.06 m: the right
+// clutter scenario it led 7 of the 39 frames whose best hypothesis was not true, and 6
+// of the 261 whose best was. Here a clutter frame (scene 7141) at 1.06 m: the right
 // block is cut by the image's side and the middle one hidden by loads but for 4
 // columns, so no block is in view; both hypotheses take a load for the middle block,
 // 0.16 and 0.33 m off, and no block seen is the likelier reading.
@@ -526,6 +542,34 @@ TEST(RenderedFrames, BadImagesGiveBadImageWithAMessage) {
   EXPECT_EQ(grey.status, ObservationStatus::kNoPalletInView);
   EXPECT_EQ(grey.message, "no laser stripe in the region of interest");
   for (const Observation* o : {&empty, &gray, &odd, &black, &grey}) EXPECT_FALSE(o->HasPose());
+}
+
+// The appearance evidence's options are checked and named.
+TEST(RenderedFrames, AppearanceOptionsOutOfRangeAreNamed) {
+  auto field_of = [](const PerceptionOptions& o) {
+    try {
+      o.Validate();
+    } catch (const ValidationError& e) {
+      return e.field();
+    }
+    return std::string("(accepted)");
+  };
+  PerceptionOptions o;
+  EXPECT_EQ(field_of(o), "(accepted)");
+  o.colour_outlier_rate = 0.0;
+  EXPECT_EQ(field_of(o), "perception.colour_outlier_rate");
+  o = {};
+  o.reflectance_outlier_rate = 1.0;
+  EXPECT_EQ(field_of(o), "perception.reflectance_outlier_rate");
+  o = {};
+  o.colour_sigma = -0.03;
+  EXPECT_EQ(field_of(o), "perception.colour_sigma");
+  o = {};
+  o.reflectance_clutter_sigma = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(field_of(o), "perception.reflectance_clutter_sigma");
+  o = {};
+  o.colour_stripe_clearance_px = 0;
+  EXPECT_EQ(field_of(o), "perception.colour_stripe_clearance_px");
 }
 
 }  // namespace

@@ -36,7 +36,9 @@
 /// + log_missing_edge per assigned block side without an image edge
 /// + per assigned block's inner side, log P(deck edge found or not | block) - log P(. |
 ///   clutter), per assigned block's side the same for the floor band, and per
-///   occluder's side both with P(. | load) (deck_band_evidence, floor_band_evidence).
+///   occluder's side both with P(. | load) (deck_band_evidence, floor_band_evidence)
+/// + with two or more assigned segments, their appearance: each one's reflectance and
+///   face colour against the medoid segment's (appearance_evidence).
 /// The first assigned segment's place is the pose itself: the estimator scores it
 /// against its prediction. Hypotheses are ranked by this log-likelihood plus, when a
 /// prior is given, the log-density of their pose under it; log_likelihood itself never
@@ -159,6 +161,22 @@ struct PerceptionOptions {
   double floor_edge_rate_block{0.95};
   double floor_edge_rate_load{0.4};
   double floor_edge_rate_clutter{0.7};
+  /// Appearance: the front blocks of one pallet are the same wood under the same laser,
+  /// so the segments a hypothesis assigns to blocks should look alike, while a load or
+  /// other clutter taken for a block need not. Per assigned segment, two features: the
+  /// stripe's reflectance (log of the median ridge height of its unsaturated peaks times
+  /// their range) and the face's colour in ambient light just above the stripe (medians
+  /// of log B/G and log R/G), each scored about the assigned segments' median as
+  /// (1 - outlier) N(r; sigma) + outlier N(r; clutter) against N(r; clutter); no
+  /// evidence with fewer than two segments. Rates measured, docs/perception.md.
+  bool appearance_evidence{true};
+  double colour_sigma{0.03};               ///< of a block face's log B/G and log R/G about another's
+  double colour_clutter_sigma{0.3};        ///< of clutter's about a block's
+  double colour_outlier_rate{0.07};        ///< a block face's colour covered by a load above the stripe
+  double reflectance_sigma{0.05};          ///< of a block's log reflectance (floor; plus its samples' scatter)
+  double reflectance_clutter_sigma{0.4};   ///< of clutter's about a block's
+  double reflectance_outlier_rate{0.03};
+  int colour_stripe_clearance_px{4};       ///< colour read from this many rows above the stripe's centre
   double edge_gate_px{1.5};       ///< an image edge is associated within this of its prediction
   /// Added in quadrature to the edge noise when an edge's residual scores its hypothesis.
   double edge_systematic_px{0.5};
