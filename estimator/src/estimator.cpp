@@ -120,6 +120,12 @@ bool EstimatorOptions::IsValid(std::string* error) const {
     os << "reinitialise_after_gated: must be >= 0 (" << reinitialise_after_gated << ")";
   else if (!(std::isfinite(reinitialise_prior_inflation) && reinitialise_prior_inflation >= 0.0))
     os << "reinitialise_prior_inflation: must be finite and >= 0 (" << reinitialise_prior_inflation << ")";
+  else if (reinitialise_after_contradicted < 0)
+    os << "reinitialise_after_contradicted: must be >= 0 (" << reinitialise_after_contradicted << ")";
+  else if (!(std::isfinite(contradiction_nats) && contradiction_nats > 0.0))
+    os << "contradiction_nats: must be finite and > 0 (" << contradiction_nats << ")";
+  else if (!(std::isfinite(contradiction_prior_inflation) && contradiction_prior_inflation >= 0.0))
+    os << "contradiction_prior_inflation: must be finite and >= 0 (" << contradiction_prior_inflation << ")";
   else if (systematic != SystematicNoise::kIgnore && systematic != SystematicNoise::kWhite &&
            systematic != SystematicNoise::kConsider)
     os << "systematic: unknown treatment (" << static_cast<int>(systematic) << ")";
@@ -282,6 +288,7 @@ void Estimator::Predict(const Control& u, const Eigen::Matrix3d& Q_u, double dt_
   }
   if (moved) next.posture_b.reset(), next.posture_s.clear();
   if (moved && next.gated_streak > 0) next.gated_streak_moved = true;
+  if (moved && next.contradicted_streak > 0) next.contradicted_streak_moved = true;
   next.belief.time_s += dt_s;
   if (!next.belief.mixture.components.empty()) next.belief.roi = next.belief.mixture.MomentMatched();
   state_ = std::move(next);
@@ -323,6 +330,8 @@ void Estimator::Initialise(const Observation& o, const std::vector<double>& log_
   s->misses = 0;
   s->gated_streak = 0;
   s->gated_streak_moved = false;
+  s->contradicted_streak = 0;
+  s->contradicted_streak_moved = false;
 }
 
 UpdateSummary Estimator::Update(const Observation& o) {
@@ -385,6 +394,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
   std::vector<std::pair<std::string, Sensitivities>> new_posture_s;
   const Eigen::Matrix3d B = PostureB(o, &next);
   const auto& parents = next.belief.mixture.components;
+  std::vector<bool> accepted(o.hypotheses.size(), false);  // by some component
   for (std::size_t i = 0; i < parents.size(); ++i) {
     const MixtureComponent& parent = parents[i];
     const Eigen::Vector3d& m = parent.gaussian.mean;
@@ -425,6 +435,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
         ++summary.gated;
         continue;
       }
+      accepted[j] = true;
       const double log_det = 2.0 * llt.matrixL().toDenseMatrix().diagonal().array().log().sum();
       const Eigen::Matrix3d K = llt.solve(P_xz.transpose()).transpose();  // P_xz S^-1
       MixtureComponent child;
@@ -482,6 +493,55 @@ UpdateSummary Estimator::Update(const Observation& o) {
     Miss(summary.message, &next);
     state_ = std::move(next);
     return summary;
+  }
+
+  // The track contradicted: its likeliest reading gated out, the ones it accepts far less likely.
+  {
+    std::size_t best = 0;
+    double best_accepted = -std::numeric_limits<double>::infinity();
+    for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
+      if (o.hypotheses[j].log_likelihood > o.hypotheses[best].log_likelihood) best = j;
+      if (accepted[j]) best_accepted = std::max(best_accepted, o.hypotheses[j].log_likelihood);
+    }
+    bool contradicted = o.status == ObservationStatus::kOk && !accepted[best] &&
+                        best_accepted < o.hypotheses[best].log_likelihood - options_.contradiction_nats;
+    // ... and within the gate of the track with its std multiplied by
+    // contradiction_prior_inflation: a reading a block spacing away is no contradiction.
+    const Gaussian3 track = next.belief.mixture.MomentMatched();
+    const double k2 = options_.contradiction_prior_inflation * options_.contradiction_prior_inflation;
+    if (contradicted) {
+      const Gaussian3 g{track.mean, Symmetric(k2 * track.covariance + o.hypotheses[best].covariance)};
+      contradicted = g.Mahalanobis2(o.hypotheses[best].X_VP.Vector()) <= gate_d2_;
+    }
+    if (contradicted) {
+      ++next.contradicted_streak;
+    } else {
+      next.contradicted_streak = 0;
+      next.contradicted_streak_moved = false;
+    }
+    if (contradicted && options_.reinitialise_after_contradicted > 0 &&
+        next.contradicted_streak >= options_.reinitialise_after_contradicted && next.contradicted_streak_moved) {
+      const int streak = next.contradicted_streak;
+      std::vector<double> log_q = HypothesisLogProbabilities(o, options_.use_hypothesis_likelihood, std::nullopt);
+      if (options_.contradiction_prior_inflation > 0.0) {
+        for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
+          const Gaussian3 g{track.mean, Symmetric(k2 * track.covariance + o.hypotheses[j].covariance)};
+          log_q[j] += g.LogDensity(o.hypotheses[j].X_VP.Vector());
+        }
+      }
+      const std::string best_label = o.hypotheses[best].label;
+      const double margin = o.hypotheses[best].log_likelihood - best_accepted;
+      Initialise(o, log_q, &next);
+      summary.outcome = UpdateSummary::Outcome::kReinitialised;
+      summary.children = static_cast<int>(o.hypotheses.size());
+      summary.message = "the likeliest reading (" + best_label + ") gated out, the accepted ones " +
+                        FormatNumber(margin) + " nats less likely; " + std::to_string(streak) +
+                        " observations in a row: reinitialised from " + std::to_string(o.hypotheses.size()) +
+                        " hypotheses";
+      next.belief.roi = next.belief.mixture.MomentMatched();
+      state_ = std::move(next);
+      return summary;
+    }
   }
 
   const double lse = LogSumExp(log_w);

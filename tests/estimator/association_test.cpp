@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "palletdock/estimator/estimator.h"
@@ -231,6 +232,79 @@ TEST(Association, RestartWeighsTheHypothesesByWhereTheTrackWas) {
     EXPECT_NEAR(got_near, w_near, 1e-9);
     EXPECT_GT(got_near, 0.9);
   }
+}
+
+
+// An observation contradicts the track when its likeliest reading is gated out while the
+// readings the track accepts are more than contradiction_nats (5) less likely, and the
+// likeliest lies within the gate of the track with its std multiplied by
+// contradiction_prior_inflation (30). Two such observations at two postures restart the
+// track, each hypothesis weighed as at a restart after gated frames with that inflation.
+// Here a track 50 mrad off with 1 mrad std keeps being offered its own reading at 10
+// nats below one at the true heading (a load read as a block beside a hidden one, then
+// the block alone); a reading a block spacing to the side is no contradiction.
+TEST(Association, ContradictingFramesAtTwoPosturesRestartTheTrack) {
+  EstimatorOptions o;
+  o.systematic = SystematicNoise::kIgnore;
+  o.reduction.prune_weight = 0.0;
+  o.reduction.merge_cost = 0.0;
+  const Gaussian3 prior{{3.0, 0.0, -0.05}, Eigen::Vector3d(1e-6, 1e-6, 1e-6).asDiagonal()};
+  const Eigen::Matrix3d R_tight = Eigen::Vector3d(1e-6, 1e-6, 1e-6).asDiagonal();
+  const Eigen::Matrix3d R_block = Eigen::Vector3d(1e-6, 1e-6, 1.2e-5).asDiagonal();
+  for (const bool to_the_side : {false, true}) {
+    Estimator est(o, prior);
+    Observation obs;
+    obs.status = ObservationStatus::kOk;
+    for (int k = 0; k < 2; ++k) {
+      est.Predict(Control{0.1, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-10, 1.0);
+      const Gaussian3 track = est.belief().mixture.MomentMatched();
+      obs.time_s = 1.0 + k;
+      const Pose2 own = Pose2::FromVector(track.mean);
+      const Pose2 other = to_the_side ? Pose2{track.mean.x(), track.mean.y() + 0.35, track.mean.z()}
+                                      : Pose2{track.mean.x(), track.mean.y(), 0.0};
+      obs.hypotheses = {{own, R_tight, -5.0, "R-M-_", {}}, {other, R_block, 5.0, "R-_-_", {}}};
+      const UpdateSummary u = est.Update(obs);
+      if (to_the_side || k == 0) {
+        EXPECT_EQ(u.outcome, UpdateSummary::Outcome::kUpdated) << u.message;
+        EXPECT_EQ(u.gated, 1) << u.message;
+        EXPECT_NEAR(est.belief().mixture.MomentMatched().mean.z(), -0.05, 1e-3);
+        continue;
+      }
+      ASSERT_EQ(u.outcome, UpdateSummary::Outcome::kReinitialised) << u.message;
+      double lq[2];
+      for (int j = 0; j < 2; ++j) {
+        const Gaussian3 g{track.mean, 900.0 * track.covariance + obs.hypotheses[j].covariance};
+        lq[j] = obs.hypotheses[j].log_likelihood + g.LogDensity(obs.hypotheses[j].X_VP.Vector());
+      }
+      const double w_other = 1.0 / (1.0 + std::exp(lq[0] - lq[1]));
+      double got = 0.0;
+      for (const MixtureComponent& c : est.belief().mixture.components)
+        if (c.label == "R-_-_") got = c.weight;
+      EXPECT_NEAR(got, w_other, 1e-9);
+      EXPECT_GT(got, 0.99);
+    }
+  }
+}
+
+// The options are checked.
+TEST(Association, ContradictionOptionsOutOfRangeAreNamed) {
+  auto error_of = [](const EstimatorOptions& o) {
+    std::string e;
+    EXPECT_FALSE(o.IsValid(&e));
+    return e;
+  };
+  EstimatorOptions o;
+  o.contradiction_nats = 0.0;
+  EXPECT_EQ(error_of(o).rfind("contradiction_nats:", 0), 0u) << error_of(o);
+  o = {};
+  o.reinitialise_after_contradicted = -1;
+  EXPECT_EQ(error_of(o).rfind("reinitialise_after_contradicted:", 0), 0u) << error_of(o);
+  o = {};
+  o.contradiction_prior_inflation = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(error_of(o).rfind("contradiction_prior_inflation:", 0), 0u) << error_of(o);
+  o = {};
+  std::string e;
+  EXPECT_TRUE(o.IsValid(&e)) << e;
 }
 
 }  // namespace

@@ -95,6 +95,17 @@ struct EstimatorOptions {
   /// another, loads read as blocks) does not take it over. 0: the observation's
   /// hypotheses alone.
   double reinitialise_prior_inflation{10.0};
+  /// An observation contradicts the track when its likeliest hypothesis (by
+  /// log_likelihood) is gated out by every component while every hypothesis a component
+  /// accepts is more than contradiction_nats less likely. After this many such
+  /// observations in a row, taken at two postures at least, the track, not perception,
+  /// is taken to be wrong: it restarts from the observation as after gated frames, each
+  /// hypothesis weighed by its density under the track with the std multiplied by
+  /// contradiction_prior_inflation (a track confidently on a wrong association is many
+  /// of its own sigma off). 0: never.
+  int reinitialise_after_contradicted{2};
+  double contradiction_nats{5.0};
+  double contradiction_prior_inflation{30.0};
   SystematicNoise systematic{SystematicNoise::kConsider};
   /// Extra process noise added per second of prediction, diagonal (m^2/s, m^2/s, rad^2/s).
   Eigen::Vector3d process_noise_per_s{Eigen::Vector3d::Zero()};
@@ -112,7 +123,7 @@ struct UpdateSummary {
     kInitialised,   ///< the mixture was (re)initialised from the hypotheses
     kPredictOnly,   ///< no pose in the observation: the prediction stands
     kAllGated,      ///< every hypothesis was gated out by every component
-    kReinitialised, ///< gated out again (reinitialise_after_gated): restarted from the hypotheses
+    kReinitialised, ///< gated out or contradicted again (reinitialise_after_gated, reinitialise_after_contradicted): restarted from the hypotheses
   };
   Outcome outcome{Outcome::kPredictOnly};
   int children{0};  ///< components spawned (before reduction)
@@ -176,6 +187,8 @@ class Estimator {
     int misses{0};
     int gated_streak{0};         // consecutive ok observations gated out entirely
     bool gated_streak_moved{false};  // a move happened within the streak
+    int contradicted_streak{0};      // consecutive observations contradicting the track
+    bool contradicted_streak_moved{false};
   };
   // Components from an observation's hypotheses alone.
   void Initialise(const Observation& observation, const std::vector<double>& log_p, State* s) const;
