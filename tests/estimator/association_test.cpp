@@ -5,6 +5,8 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "palletdock/estimator/estimator.h"
 
@@ -193,6 +195,26 @@ TEST(Association, GatedFramesThatSeeNoBlockDoNotRestartTheTrack) {
   }
 }
 
+// The weight a restart gives hypothesis j of `obs`: log q_i = ll_i + log N(z_i; track
+// mean, k2 P_track + R_i), normalised over the hypotheses.
+double RestartWeight(const Observation& obs, const Gaussian3& track, double k2, std::size_t j) {
+  std::vector<double> lq;
+  for (const PoseHypothesis& h : obs.hypotheses) {
+    const Gaussian3 g{track.mean, k2 * track.covariance + h.covariance};
+    lq.push_back(h.log_likelihood + g.LogDensity(h.X_VP.Vector()));
+  }
+  double sum = 0.0;
+  for (const double v : lq) sum += std::exp(v - lq[j]);
+  return 1.0 / sum;
+}
+
+double WeightOf(const Estimator& est, const std::string& label) {
+  double w = 0.0;
+  for (const MixtureComponent& c : est.belief().mixture.components)
+    if (c.label == label) w += c.weight;
+  return w;
+}
+
 // A restart after frames gated out at two postures weighs each hypothesis by its own
 // log-likelihood and by its density under the track with its std multiplied by
 // reinitialise_prior_inflation (10): a reading 8 cm from a track of 1 cm std is taken
@@ -219,21 +241,11 @@ TEST(Association, RestartWeighsTheHypothesesByWhereTheTrackWas) {
       continue;
     }
     ASSERT_EQ(u.outcome, UpdateSummary::Outcome::kReinitialised) << u.message;
-    // log q_j = ll_j + log N(z_j; track mean, 100 P + R_j), normalised.
-    double lq[2];
-    for (int j = 0; j < 2; ++j) {
-      const Gaussian3 g{track.mean, 100.0 * track.covariance + R};
-      lq[j] = obs.hypotheses[j].log_likelihood + g.LogDensity(obs.hypotheses[j].X_VP.Vector());
-    }
-    const double w_near = 1.0 / (1.0 + std::exp(lq[1] - lq[0]));
-    double got_near = 0.0;
-    for (const MixtureComponent& c : est.belief().mixture.components)
-      if (c.label == "R-M-L") got_near = c.weight;
-    EXPECT_NEAR(got_near, w_near, 1e-9);
+    const double got_near = WeightOf(est, "R-M-L");
+    EXPECT_NEAR(got_near, RestartWeight(obs, track, 100.0, 0), 1e-9);
     EXPECT_GT(got_near, 0.9);
   }
 }
-
 
 // An observation contradicts the track when its likeliest reading is gated out while the
 // readings the track accepts are more than contradiction_nats (5) less likely, and the
@@ -271,16 +283,8 @@ TEST(Association, ContradictingFramesAtTwoPosturesRestartTheTrack) {
         continue;
       }
       ASSERT_EQ(u.outcome, UpdateSummary::Outcome::kReinitialised) << u.message;
-      double lq[2];
-      for (int j = 0; j < 2; ++j) {
-        const Gaussian3 g{track.mean, 900.0 * track.covariance + obs.hypotheses[j].covariance};
-        lq[j] = obs.hypotheses[j].log_likelihood + g.LogDensity(obs.hypotheses[j].X_VP.Vector());
-      }
-      const double w_other = 1.0 / (1.0 + std::exp(lq[0] - lq[1]));
-      double got = 0.0;
-      for (const MixtureComponent& c : est.belief().mixture.components)
-        if (c.label == "R-_-_") got = c.weight;
-      EXPECT_NEAR(got, w_other, 1e-9);
+      const double got = WeightOf(est, "R-_-_");
+      EXPECT_NEAR(got, RestartWeight(obs, track, 900.0, 1), 1e-9);
       EXPECT_GT(got, 0.99);
     }
   }
