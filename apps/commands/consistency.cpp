@@ -63,7 +63,7 @@ int Run(const Options& o) {
               "e2/P = per axis, the mean of e_i^2 / P_ii of the top component (1 when consistent)\n");
   std::printf("\noverall: mean NEES top %.3f, mixture %.3f, top|true %.3f, band [%.3f, %.3f]; steps inside %.2f;\n"
               "  true association on top at the end %.3f (%d of %d trials); rms %.2f mm, %.2f mm, %.2f mrad;\n"
-              "  %d trial(s) ended lost, %d reinitialisation(s) after frames gated out\n",
+              "  %d trial(s) ended lost, %d reinitialisation(s) after frames gated out or contradicting the track\n",
               r.nees_mean, r.nees_mixture_mean, r.nees_true_association_mean, r.nees_band[0], r.nees_band[1], r.fraction_in_band,
               r.true_association_top_rate, static_cast<int>(std::lround(r.true_association_top_rate * r.trials)),
               r.trials, 1e3 * r.rms.x(), 1e3 * r.rms.y(), 1e3 * r.rms.z(), r.lost_trials, r.reinitialisations);

@@ -47,6 +47,20 @@ std::vector<double> HypothesisLogProbabilities(const Observation& o, bool use_li
   return lp;
 }
 
+// At a restart: each hypothesis's log-probability plus its log-density under the track
+// with the std multiplied by `inflation` and the hypothesis's own covariance added
+// (unchanged when inflation is 0).
+std::vector<double> WeighedByTrack(const Observation& o, std::vector<double> log_q, const Gaussian3& track,
+                                   double inflation) {
+  if (inflation <= 0.0) return log_q;
+  const double k2 = inflation * inflation;
+  for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
+    const Gaussian3 g{track.mean, Symmetric(k2 * track.covariance + o.hypotheses[j].covariance)};
+    log_q[j] += g.LogDensity(o.hypotheses[j].X_VP.Vector());
+  }
+  return log_q;
+}
+
 void ValidateObservation(const Observation& o, double belief_time_s) {
   ValidateFinite(o.time_s, "observation.time_s");
   if (o.time_s < belief_time_s)
@@ -472,16 +486,8 @@ UpdateSummary Estimator::Update(const Observation& o) {
       // weighed by its density under the track's moment-matched Gaussian with the
       // covariance inflated (several sigma off is what the restart is for; a reading
       // a block spacing away from a track of millimetres is not).
-      std::vector<double> log_q = log_p;
-      if (options_.reinitialise_prior_inflation > 0.0) {
-        const Gaussian3 track = next.belief.mixture.MomentMatched();
-        const double k2 = options_.reinitialise_prior_inflation * options_.reinitialise_prior_inflation;
-        for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
-          const Gaussian3 g{track.mean, Symmetric(k2 * track.covariance + o.hypotheses[j].covariance)};
-          log_q[j] += g.LogDensity(o.hypotheses[j].X_VP.Vector());
-        }
-      }
-      Initialise(o, log_q, &next);
+      Initialise(o, WeighedByTrack(o, log_p, next.belief.mixture.MomentMatched(), options_.reinitialise_prior_inflation),
+                 &next);
       summary.outcome = UpdateSummary::Outcome::kReinitialised;
       summary.children = static_cast<int>(o.hypotheses.size());
       summary.message += "; " + std::to_string(streak) + " observations in a row: reinitialised from " +
@@ -522,16 +528,12 @@ UpdateSummary Estimator::Update(const Observation& o) {
     if (contradicted && options_.reinitialise_after_contradicted > 0 &&
         next.contradicted_streak >= options_.reinitialise_after_contradicted && next.contradicted_streak_moved) {
       const int streak = next.contradicted_streak;
-      std::vector<double> log_q = HypothesisLogProbabilities(o, options_.use_hypothesis_likelihood, std::nullopt);
-      if (options_.contradiction_prior_inflation > 0.0) {
-        for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
-          const Gaussian3 g{track.mean, Symmetric(k2 * track.covariance + o.hypotheses[j].covariance)};
-          log_q[j] += g.LogDensity(o.hypotheses[j].X_VP.Vector());
-        }
-      }
       const std::string best_label = o.hypotheses[best].label;
       const double margin = o.hypotheses[best].log_likelihood - best_accepted;
-      Initialise(o, log_q, &next);
+      Initialise(o,
+                 WeighedByTrack(o, HypothesisLogProbabilities(o, options_.use_hypothesis_likelihood, std::nullopt),
+                                track, options_.contradiction_prior_inflation),
+                 &next);
       summary.outcome = UpdateSummary::Outcome::kReinitialised;
       summary.children = static_cast<int>(o.hypotheses.size());
       summary.message = "the likeliest reading (" + best_label + ") gated out, the accepted ones " +
