@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <random>
 #include <string>
@@ -215,36 +216,61 @@ double WeightOf(const Estimator& est, const std::string& label) {
   return w;
 }
 
+// Options that keep every component (no pruning, no merging), calibration ignored.
+EstimatorOptions KeepEveryComponent() {
+  EstimatorOptions o;
+  o.systematic = SystematicNoise::kIgnore;
+  o.reduction.prune_weight = 0.0;
+  o.reduction.merge_cost = 0.0;
+  return o;
+}
+
+// Two observations at two postures (a small move before each), their hypotheses made by
+// `make` from the track's moment-matched Gaussian just before each update.
+struct TwoPostures {
+  UpdateSummary first, second;
+  Gaussian3 track_before_second;
+  Observation second_observation;
+};
+TwoPostures UpdateAtTwoPostures(Estimator* est, double move_variance,
+                                const std::function<std::vector<PoseHypothesis>(const Gaussian3&)>& make) {
+  TwoPostures r;
+  for (int k = 0; k < 2; ++k) {
+    est->Predict(Control{0.1, 0.0, 0.0}, Eigen::Matrix3d::Identity() * move_variance, 1.0);
+    const Gaussian3 track = est->belief().mixture.MomentMatched();
+    Observation obs;
+    obs.status = ObservationStatus::kOk;
+    obs.time_s = 1.0 + k;
+    obs.hypotheses = make(track);
+    (k == 0 ? r.first : r.second) = est->Update(obs);
+    if (k == 1) r.track_before_second = track, r.second_observation = obs;
+  }
+  return r;
+}
+
+// The second update restarted the track, and the component `label` (hypothesis j) holds
+// the weight a restart with the track's std multiplied by sqrt(k2) gives it, above `min`.
+void ExpectRestartedOnto(const Estimator& est, const TwoPostures& r, const std::string& label, std::size_t j, double k2,
+                         double min) {
+  ASSERT_EQ(r.second.outcome, UpdateSummary::Outcome::kReinitialised) << r.second.message;
+  const double got = WeightOf(est, label);
+  EXPECT_NEAR(got, RestartWeight(r.second_observation, r.track_before_second, k2, j), 1e-9);
+  EXPECT_GT(got, min);
+}
+
 // A restart after frames gated out at two postures weighs each hypothesis by its own
 // log-likelihood and by its density under the track with its std multiplied by
 // reinitialise_prior_inflation (10): a reading 8 cm from a track of 1 cm std is taken
 // over one a block spacing away that perception itself prefers by 3 nats.
 TEST(Association, RestartWeighsTheHypothesesByWhereTheTrackWas) {
-  EstimatorOptions o;
-  o.systematic = SystematicNoise::kIgnore;
-  o.reduction.prune_weight = 0.0;
-  o.reduction.merge_cost = 0.0;
   const Eigen::Matrix3d R = Eigen::Vector3d(1e-4, 1e-4, 1e-4).asDiagonal();
-  const Gaussian3 prior{{3.0, 0.0, 0.0}, R};
-  Estimator est(o, prior);
-  Observation obs;
-  obs.status = ObservationStatus::kOk;
-  for (int k = 0; k < 2; ++k) {
-    est.Predict(Control{0.1, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-8, 1.0);
-    const Gaussian3 track = est.belief().mixture.MomentMatched();
-    obs.time_s = 1.0 + k;
-    obs.hypotheses = {{{track.mean.x(), 0.08, 0.0}, R, 0.0, "R-M-L", {}},
-                      {{track.mean.x(), 0.35, 0.0}, R, 3.0, "M-L-x", {}}};
-    const UpdateSummary u = est.Update(obs);
-    if (k == 0) {
-      EXPECT_EQ(u.outcome, UpdateSummary::Outcome::kAllGated) << u.message;
-      continue;
-    }
-    ASSERT_EQ(u.outcome, UpdateSummary::Outcome::kReinitialised) << u.message;
-    const double got_near = WeightOf(est, "R-M-L");
-    EXPECT_NEAR(got_near, RestartWeight(obs, track, 100.0, 0), 1e-9);
-    EXPECT_GT(got_near, 0.9);
-  }
+  Estimator est(KeepEveryComponent(), Gaussian3{{3.0, 0.0, 0.0}, R});
+  const TwoPostures r = UpdateAtTwoPostures(&est, 1e-8, [&](const Gaussian3& track) {
+    return std::vector<PoseHypothesis>{{{track.mean.x(), 0.08, 0.0}, R, 0.0, "R-M-L", {}},
+                                       {{track.mean.x(), 0.35, 0.0}, R, 3.0, "M-L-x", {}}};
+  });
+  EXPECT_EQ(r.first.outcome, UpdateSummary::Outcome::kAllGated) << r.first.message;
+  ExpectRestartedOnto(est, r, "R-M-L", 0, 100.0, 0.9);
 }
 
 // An observation contradicts the track when its likeliest reading is gated out while the
@@ -256,37 +282,26 @@ TEST(Association, RestartWeighsTheHypothesesByWhereTheTrackWas) {
 // nats below one at the true heading (a load read as a block beside a hidden one, then
 // the block alone); a reading a block spacing to the side is no contradiction.
 TEST(Association, ContradictingFramesAtTwoPosturesRestartTheTrack) {
-  EstimatorOptions o;
-  o.systematic = SystematicNoise::kIgnore;
-  o.reduction.prune_weight = 0.0;
-  o.reduction.merge_cost = 0.0;
   const Gaussian3 prior{{3.0, 0.0, -0.05}, Eigen::Vector3d(1e-6, 1e-6, 1e-6).asDiagonal()};
   const Eigen::Matrix3d R_tight = Eigen::Vector3d(1e-6, 1e-6, 1e-6).asDiagonal();
   const Eigen::Matrix3d R_block = Eigen::Vector3d(1e-6, 1e-6, 1.2e-5).asDiagonal();
   for (const bool to_the_side : {false, true}) {
-    Estimator est(o, prior);
-    Observation obs;
-    obs.status = ObservationStatus::kOk;
-    for (int k = 0; k < 2; ++k) {
-      est.Predict(Control{0.1, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-10, 1.0);
-      const Gaussian3 track = est.belief().mixture.MomentMatched();
-      obs.time_s = 1.0 + k;
-      const Pose2 own = Pose2::FromVector(track.mean);
+    Estimator est(KeepEveryComponent(), prior);
+    const TwoPostures r = UpdateAtTwoPostures(&est, 1e-10, [&](const Gaussian3& track) {
       const Pose2 other = to_the_side ? Pose2{track.mean.x(), track.mean.y() + 0.35, track.mean.z()}
                                       : Pose2{track.mean.x(), track.mean.y(), 0.0};
-      obs.hypotheses = {{own, R_tight, -5.0, "R-M-_", {}}, {other, R_block, 5.0, "R-_-_", {}}};
-      const UpdateSummary u = est.Update(obs);
-      if (to_the_side || k == 0) {
-        EXPECT_EQ(u.outcome, UpdateSummary::Outcome::kUpdated) << u.message;
-        EXPECT_EQ(u.gated, 1) << u.message;
-        EXPECT_NEAR(est.belief().mixture.MomentMatched().mean.z(), -0.05, 1e-3);
-        continue;
-      }
-      ASSERT_EQ(u.outcome, UpdateSummary::Outcome::kReinitialised) << u.message;
-      const double got = WeightOf(est, "R-_-_");
-      EXPECT_NEAR(got, RestartWeight(obs, track, 900.0, 1), 1e-9);
-      EXPECT_GT(got, 0.99);
+      return std::vector<PoseHypothesis>{{Pose2::FromVector(track.mean), R_tight, -5.0, "R-M-_", {}},
+                                         {other, R_block, 5.0, "R-_-_", {}}};
+    });
+    EXPECT_EQ(r.first.outcome, UpdateSummary::Outcome::kUpdated) << r.first.message;
+    EXPECT_EQ(r.first.gated, 1) << r.first.message;
+    if (!to_the_side) {
+      ExpectRestartedOnto(est, r, "R-_-_", 1, 900.0, 0.99);
+      continue;
     }
+    EXPECT_EQ(r.second.outcome, UpdateSummary::Outcome::kUpdated) << r.second.message;
+    EXPECT_EQ(r.second.gated, 1) << r.second.message;
+    EXPECT_NEAR(est.belief().mixture.MomentMatched().mean.z(), -0.05, 1e-3);
   }
 }
 
