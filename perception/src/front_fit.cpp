@@ -3,6 +3,7 @@
 #include <ceres/ceres.h>
 
 #include <cmath>
+#include <deque>
 #include <limits>
 #include <memory>
 
@@ -50,27 +51,67 @@ struct CameraConst {
   }
 };
 
-/// Stripe row residual of one sample on a block's flat face.
-struct StripeCost {
-  CameraConst cam;
-  double v_obs, ox, oy, dx, dy, center_y, inv_sigma;
+/// The stripe row where column ray o + t d meets the face line through the pallet's
+/// origin along its y axis (every front block's face lies on it), and d(row)/d(pose).
+/// The face line is a + q e, a = (x, y), e = (-sin theta, cos theta), so
+/// t = ((x - ox) c + (y - oy) s) / (dx c + dy s); the row's derivative along the ray is
+/// -f h k / xc^2, k the ray direction's x in the camera's unrotated frame. False where the
+/// ray is parallel to the face or meets it behind the camera.
+bool StripeRowAndJacobian(const CameraConst& cam, double ox, double oy, double dx, double dy, const double* pose,
+                          double c, double s, double* v, double* dv_dpose) {
+  const double den = dx * c + dy * s;
+  if (std::abs(den) < 1e-12) return false;
+  const double wx = pose[0] - ox, wy = pose[1] - oy;
+  const double num = wx * c + wy * s;
+  const double t = num / den;
+  const double px = ox + t * dx - cam.mx, py = oy + t * dy - cam.my;
+  const double xu = cam.cos_yaw * px + cam.sin_yaw * py;
+  const double xc = xu * cam.cos_phi + cam.h * cam.sin_phi;
+  if (t <= 0.0 || xc <= 0.0) return false;
+  *v = cam.cy + cam.f * (cam.h * cam.cos_phi - xu * cam.sin_phi) / xc;
+  if (dv_dpose != nullptr) {
+    const double k = cam.cos_yaw * dx + cam.sin_yaw * dy;
+    const double dv_dt = -cam.f * cam.h * k / (xc * xc);
+    const double dt_dtheta = ((wy * c - wx * s) * den - num * (dy * c - dx * s)) / (den * den);
+    dv_dpose[0] = dv_dt * c / den;
+    dv_dpose[1] = dv_dt * s / den;
+    dv_dpose[2] = dv_dt * dt_dtheta;
+  }
+  return true;
+}
 
-  template <typename T>
-  bool operator()(const T* pose, T* r) const {
-    using std::cos;
-    using std::sin;
-    const T c = cos(pose[2]), s = sin(pose[2]);
-    // A point of the face line (the block's centre on the front face) and its direction.
-    const T ax = pose[0] - s * center_y, ay = pose[1] + c * center_y;
-    const T ex = -s, ey = c;
-    // o + t d = a + q e  ->  t = cross(a - o, e) / cross(d, e)
-    const T den = dx * ey - dy * ex;
-    const T t = ((ax - ox) * ey - (ay - oy) * ex) / den;
-    T v_pred;
-    cam.Project(T(ox) + t * dx, T(oy) + t * dy, static_cast<T*>(nullptr), &v_pred);
-    r[0] = (v_obs - v_pred) * inv_sigma;
+/// One laser sample's column ray (o, d) and observed row, whitened by inv_sigma.
+struct StripeRay {
+  double v_obs, ox, oy, dx, dy, inv_sigma;
+
+  /// (v_obs - v_pred) / sigma at `pose` (cos/sin of its heading given) and, when
+  /// `jacobian` is set, its derivative; false where the ray misses the face.
+  bool Residual(const CameraConst& cam, const double* pose, double c, double s, double* r, double* jacobian) const {
+    double v = 0.0, J[3];
+    if (!StripeRowAndJacobian(cam, ox, oy, dx, dy, pose, c, s, &v, jacobian ? J : nullptr)) return false;
+    r[0] = (v_obs - v) * inv_sigma;
+    if (jacobian != nullptr)
+      for (int k = 0; k < 3; ++k) jacobian[k] = -inv_sigma * J[k];
     return true;
   }
+};
+
+/// Stripe row residual of one sample on a block's flat face with the analytic Jacobian
+/// of StripeRowAndJacobian (front_fit_test checks it against central differences of
+/// PredictedStripeRow).
+class StripeCost final : public ceres::SizedCostFunction<1, 3> {
+ public:
+  StripeCost(const CameraConst* cam, const StripeRay& ray) : cam_(cam), ray_(ray) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
+    const double* pose = parameters[0];
+    return ray_.Residual(*cam_, pose, std::cos(pose[2]), std::sin(pose[2]), residuals,
+                         jacobians != nullptr ? jacobians[0] : nullptr);
+  }
+
+ private:
+  const CameraConst* cam_;
+  StripeRay ray_;
 };
 
 /// Edge column residual of one block edge; the block's width and that side's bevel are
@@ -139,6 +180,17 @@ double PredictedStripeRow(const RangeCamera& camera, const PalletDescription& pa
   return uv ? uv->y() : std::numeric_limits<double>::quiet_NaN();
 }
 
+std::optional<std::pair<double, Eigen::RowVector3d>> StripeRowJacobian(const RangeCamera& camera, const Pose2& X_VP,
+                                                                        double u) {
+  const CameraConst cam(camera);
+  const auto [o, d] = camera.ColumnRay(u);
+  const double pose[3] = {X_VP.x, X_VP.y, X_VP.theta};
+  double v = 0.0, J[3];
+  if (!StripeRowAndJacobian(cam, o.x(), o.y(), d.x(), d.y(), pose, std::cos(X_VP.theta), std::sin(X_VP.theta), &v, J))
+    return std::nullopt;
+  return std::make_pair(v, Eigen::RowVector3d(J[0], J[1], J[2]));
+}
+
 FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription& pallet, const SensorNoise& noise,
                               const std::vector<StripeSample>& samples, const std::vector<EdgeFeature>& edges,
                               const Pose2& initial, const FrontFitOptions& options) {
@@ -172,6 +224,11 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   std::vector<std::array<double, 2>> bevels = out.block_bevels_m;
   ceres::Problem::Options problem_options;
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  problem_options.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  // Owned here (the stripe costs in one array rather than one allocation per sample),
+  // declared before the problem that refers to them.
+  std::vector<std::unique_ptr<ceres::CostFunction>> owned_costs;  // the edges' and priors'
+  std::deque<StripeCost> stripe_costs;
   ceres::Problem problem(problem_options);
   ceres::HuberLoss loss(options.huber_scale);
   problem.AddParameterBlock(pose, 3);
@@ -200,14 +257,15 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
   }
   // The residual blocks in the order added (the order Problem::Evaluate reports them).
   std::vector<ceres::ResidualBlockId> stripe_ids, edge_ids, prior_ids;
-  auto stripe_cost = [&](const RangeCamera& c, std::size_t i) {
+  auto stripe_ray = [&](const RangeCamera& c, std::size_t i) {
     const StripeSample& s = samples[i];
     const auto [o, d] = c.ColumnRay(s.u_px);
-    return StripeCost{CameraConst(c), s.v_px, o.x(), o.y(), d.x(), d.y(), pallet.front_blocks[s.block].center_y_m, inv_row[i]};
+    return StripeRay{s.v_px, o.x(), o.y(), d.x(), d.y(), inv_row[i]};
   };
-  for (std::size_t i = 0; i < samples.size(); ++i)
-    stripe_ids.push_back(problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<StripeCost, 1, 3>(new StripeCost(stripe_cost(camera, i))), &loss, pose));
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    stripe_costs.emplace_back(&cam, stripe_ray(camera, i));
+    stripe_ids.push_back(problem.AddResidualBlock(&stripe_costs.back(), &loss, pose));
+  }
   // A block's width is a parameter where it has an edge, a side's bevel where an edge
   // is read on the bevel (its outer end or the flat face's end); fitted with their
   // priors, or held at nominal.
@@ -229,8 +287,8 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
       return;
     }
     problem.SetParameterLowerBound(v, 0, 0.0);
-    prior_ids.push_back(problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<SizePrior, 1, 1>(new SizePrior{nominal, 1.0 / sigma}), nullptr, v));
+    owned_costs.push_back(std::make_unique<ceres::AutoDiffCostFunction<SizePrior, 1, 1>>(new SizePrior{nominal, 1.0 / sigma}));
+    prior_ids.push_back(problem.AddResidualBlock(owned_costs.back().get(), nullptr, v));
     size_params.push_back(v);
     size_nominal.push_back(nominal);
     size_sigma.push_back(sigma);
@@ -245,15 +303,17 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
         add_size(&bevels[j][side], pallet.front_blocks[j].bevel_m, options.bevel_prior_sigma_m,
                  fit_bevels && has_bevel[j][side], SizeBevelColumn(j, side));
   }
-  auto edge_cost = [&](const RangeCamera& c, const EdgeFeature& e) {
+  auto edge_cost = [&](const CameraConst& cc, const EdgeFeature& e) {
     const Block& b = pallet.front_blocks[e.block];
     const auto [depth, inset] = EdgeOffsets(e.kind);
-    return EdgeCost{CameraConst(c), e.u_px, b.center_y_m, e.side == 0 ? -1.0 : 1.0, depth, inset, inv_edge_of(e)};
+    return EdgeCost{cc, e.u_px, b.center_y_m, e.side == 0 ? -1.0 : 1.0, depth, inset, inv_edge_of(e)};
   };
-  for (const EdgeFeature& e : edges)
-    edge_ids.push_back(problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<EdgeCost, 1, 3, 1, 1>(new EdgeCost(edge_cost(camera, e))), &loss, pose,
-        &widths[e.block], &bevels[e.block][e.side]));
+  for (const EdgeFeature& e : edges) {
+    owned_costs.push_back(
+        std::make_unique<ceres::AutoDiffCostFunction<EdgeCost, 1, 3, 1, 1>>(new EdgeCost(edge_cost(cam, e))));
+    edge_ids.push_back(problem.AddResidualBlock(owned_costs.back().get(), &loss, pose, &widths[e.block],
+                                                &bevels[e.block][e.side]));
+  }
 
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::DENSE_QR;
@@ -295,6 +355,11 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
     return out;
   }
 
+  if (!options.uncertainty) {
+    out.status = FrontFitStatus::kOk;
+    out.message = "ok (pose only)";
+    return out;
+  }
   ceres::Covariance::Options co;
   co.algorithm_type = ceres::DENSE_SVD;
   co.num_threads = 1;
@@ -344,11 +409,15 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
       const Eigen::LDLT<Eigen::MatrixXd> normal(JtW * J);
       auto residuals = [&](const RangeCamera& c) {
         Eigen::VectorXd r = Eigen::VectorXd::Zero(m);
+        const CameraConst cc(c);
         const double p[3] = {pose[0], pose[1], pose[2]};
-        for (std::size_t i = 0; i < samples.size(); ++i) stripe_cost(c, i)(p, &r(static_cast<Eigen::Index>(i)));
+        const double cos_t = std::cos(p[2]), sin_t = std::sin(p[2]);
+        for (std::size_t i = 0; i < samples.size(); ++i)
+          if (!stripe_ray(c, i).Residual(cc, p, cos_t, sin_t, &r(static_cast<Eigen::Index>(i)), nullptr))
+            r(static_cast<Eigen::Index>(i)) = std::numeric_limits<double>::quiet_NaN();
         for (std::size_t k = 0; k < edges.size(); ++k)
-          edge_cost(c, edges[k])(p, &widths[edges[k].block], &bevels[edges[k].block][edges[k].side],
-                                 &r(static_cast<Eigen::Index>(samples.size() + k)));
+          edge_cost(cc, edges[k])(p, &widths[edges[k].block], &bevels[edges[k].block][edges[k].side],
+                                  &r(static_cast<Eigen::Index>(samples.size() + k)));
         return r;  // the size priors do not depend on the camera
       };
       const double eps[4] = {1e-5, 1e-6, 1e-3, 1e-6};

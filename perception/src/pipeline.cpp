@@ -924,15 +924,25 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         l += " (bevel missed: " + BlockName(e.block, n_blocks) + (e.side == 0 ? " right" : " left") + ")";
     return l;
   };
+  // Fits while a hypothesis's features change are of the pose alone; `final_fit` then
+  // adds the covariance and sensitivities (about a fifth of a fit's cost each) once.
+  FrontFitOptions pose_only = options_.fit;
+  pose_only.uncertainty = false;
   auto run_fit = [&](Candidate& c, const Pose2& start) {
-    c.fit = FitPalletFront(camera_, pallet_, noise_, c.samples, c.edges, start, options_.fit);
+    c.fit = FitPalletFront(camera_, pallet_, noise_, c.samples, c.edges, start, pose_only);
     if (c.fit.status != FrontFitStatus::kOk) return;
     // Re-select the flat-face samples under the fitted pose and refit once.
     std::vector<StripeSample> again = flat_samples(c.hypothesis.segment_of_block, &c.fit.X_VP);
     if (again.size() >= 3 && again.size() != c.samples.size()) {
       c.samples = std::move(again);
-      c.fit = FitPalletFront(camera_, pallet_, noise_, c.samples, c.edges, c.fit.X_VP, options_.fit);
+      c.fit = FitPalletFront(camera_, pallet_, noise_, c.samples, c.edges, c.fit.X_VP, pose_only);
     }
+  };
+  auto final_fit = [&](Candidate& c) {
+    if (c.fit.status != FrontFitStatus::kOk) return;
+    FrontFitOptions full = options_.fit;
+    full.uncertainty = true;
+    c.fit = FitPalletFront(camera_, pallet_, noise_, c.samples, c.edges, c.fit.X_VP, full);
   };
 
   // Each assigned block side: the detected edge nearest to the predicted column of its
@@ -1151,6 +1161,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         run_fit(c, c.fit.X_VP);
       }
     }
+    final_fit(c);
     if (c.fit.status != FrontFitStatus::kOk) {
       failures.push_back(label(a.segment_of_block, c.edges) + ": " + c.fit.message);
       continue;
@@ -1191,6 +1202,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         Candidate c = base;
         c.edges[k].kind = other;
         run_fit(c, base.fit.X_VP);
+        final_fit(c);
         if (c.fit.status != FrontFitStatus::kOk) continue;
         c.hypothesis.label = label(c.hypothesis.segment_of_block, c.edges);
         c.hypothesis.log_likelihood = log_likelihood(c);

@@ -58,6 +58,67 @@ TEST(FrontFit, RecoversTheExactPoseFromNoiseFreeFeatures) {
   EXPECT_LT(r.chi2_samples + r.chi2_edges, 1e-6);
 }
 
+// The closed-form stripe-row Jacobian (the fit's stripe residuals) against central
+// differences of PredictedStripeRow, an independent route through RangeCamera::Project.
+// Step h: truncation error ~h^2 |v'|, rounding ~1e-16 |v| / h; with h = 1e-6 (m, rad)
+// and |v| < 1e3 px both are below 1e-6 px per unit, far inside the 1e-5 relative bound.
+TEST(FrontFit, StripeRowJacobianMatchesCentralDifferences) {
+  const MeasurementModel m = Model();
+  int checked = 0;
+  for (const Pose2 X : {Pose2{1.0, 0.0, 0.0}, Pose2{2.3, 0.12, 0.25}, Pose2{3.9, -0.1, -0.3}}) {
+    for (const BlockView& bv : m.View(X).blocks) {
+      for (std::size_t j = 0; j < bv.columns.size(); j += 7) {
+        const double u = bv.columns[j];
+        const auto vj = StripeRowJacobian(m.camera(), X, u);
+        ASSERT_TRUE(vj.has_value()) << "u " << u;
+        EXPECT_NEAR(vj->first, PredictedStripeRow(m.camera(), m.pallet(), X, bv.block, u), 1e-9);
+        const double h = 1e-6;
+        for (int k = 0; k < 3; ++k) {
+          Eigen::Vector3d plus = X.Vector(), minus = X.Vector();
+          plus(k) += h;
+          minus(k) -= h;
+          const double numeric = (PredictedStripeRow(m.camera(), m.pallet(), Pose2::FromVector(plus), bv.block, u) -
+                                  PredictedStripeRow(m.camera(), m.pallet(), Pose2::FromVector(minus), bv.block, u)) /
+                                 (2.0 * h);
+          EXPECT_NEAR(vj->second(k), numeric, 1e-5 * std::abs(numeric) + 1e-6) << "u " << u << " k " << k;
+        }
+        ++checked;
+      }
+    }
+  }
+  EXPECT_GT(checked, 30);
+}
+
+// A pose-only fit (uncertainty off) reaches the same pose as the full one and reports
+// no covariance; a full fit from its pose (what the pipeline does) gives the covariance.
+TEST(FrontFit, PoseOnlyFitFindsTheSamePoseWithoutUncertainty) {
+  const MeasurementModel m = Model();
+  std::mt19937_64 rng(11);
+  const Pose2 truth{2.7, -0.04, 0.1};
+  std::vector<StripeSample> s;
+  std::vector<EdgeFeature> e;
+  Sample(m, m.View(truth), rng, &s, &e);
+  FrontFitOptions pose_only;
+  pose_only.uncertainty = false;
+  const FrontFitResult a = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, {2.6, 0.0, 0.0}, pose_only);
+  const FrontFitResult b = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, {2.6, 0.0, 0.0});
+  ASSERT_EQ(a.status, FrontFitStatus::kOk) << a.message;
+  ASSERT_EQ(b.status, FrontFitStatus::kOk) << b.message;
+  EXPECT_NEAR(a.X_VP.x, b.X_VP.x, 1e-9);
+  EXPECT_NEAR(a.X_VP.y, b.X_VP.y, 1e-9);
+  EXPECT_NEAR(a.X_VP.theta, b.X_VP.theta, 1e-10);
+  EXPECT_TRUE(a.covariance.isZero(0.0));
+  EXPECT_FALSE(a.has_calibration_sensitivity);
+  EXPECT_GT(b.covariance.trace(), 0.0);
+  const FrontFitResult c = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, a.X_VP);
+  ASSERT_EQ(c.status, FrontFitStatus::kOk) << c.message;
+  // The edges are whitened at the start pose's depth (2.6 against about 2.7 m here, so
+  // sqrt(2.7 / 2.6) - 1 = 1.9 % in an edge's std): the covariances agree to a few %.
+  EXPECT_NEAR(c.X_VP.y, b.X_VP.y, 1e-6);
+  for (int k = 0; k < 3; ++k)
+    EXPECT_NEAR(std::sqrt(c.covariance(k, k)), std::sqrt(b.covariance(k, k)), 0.04 * std::sqrt(b.covariance(k, k)));
+}
+
 // Over n noisy samples the std of the pose error must match the Cramer-Rao bound, and
 // the covariance the fit reports must match the empirical one. The sample std of n
 // draws has relative std 1/sqrt(2n) (4.1 % for n = 300); the tolerance is 4 of those.

@@ -374,7 +374,9 @@ void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOp
       EXPECT_LT(Nees(h, truth), 16.3 * 1.25 * 1.25) << h.label;
     } else {
       EXPECT_FALSE(is_true(h, d, f.truth)) << h.label;
-      if (min_dx_m >= 0.0) EXPECT_GT(std::abs(h.X_VP.x - truth.x), min_dx_m) << h.label;
+      if (min_dx_m >= 0.0) {
+        EXPECT_GT(std::abs(h.X_VP.x - truth.x), min_dx_m) << h.label;
+      }
     }
   }
 }

@@ -15,6 +15,8 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <optional>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -64,6 +66,11 @@ struct FrontFitOptions {
   /// about the block's nominal bevel; 0 holds the bevels at nominal.
   double bevel_prior_sigma_m{0.0};
   int max_iterations{50};
+  /// false: the pose (and sizes) alone, for a fit whose features may still change. The
+  /// covariance, the sensitivities and the posture covariance are left zero and the
+  /// unobservable check is skipped (status kOk once converged). The pipeline fits so
+  /// until a hypothesis's features are final, then once more with them.
+  bool uncertainty{true};
 
   /// @throws ValidationError naming the field.
   void Validate(const std::string& name = "front_fit") const;
@@ -112,6 +119,12 @@ struct FrontFitResult {
 /// when the column's ray does not meet the face line in front of the camera.
 double PredictedStripeRow(const RangeCamera& camera, const PalletDescription& pallet, const Pose2& X_VP, int block,
                           double u);
+
+/// The row PredictedStripeRow gives (any block: every front face lies on one line) and
+/// its derivative with respect to (x_m, y_m, theta_rad) of X_VP, in closed form: the
+/// fit's stripe residuals use it. nullopt where the ray misses the face.
+std::optional<std::pair<double, Eigen::RowVector3d>> StripeRowJacobian(const RangeCamera& camera, const Pose2& X_VP,
+                                                                        double u);
 
 /// Fits the pallet front to `samples` and `edges` from `initial`. Sample and edge block
 /// indices must be valid for `pallet` (@throws ValidationError otherwise).
