@@ -184,7 +184,9 @@ TEST(Association, GatedFramesThatSeeNoBlockDoNotRestartTheTrack) {
       obs.hypotheses = {{{2.9, 0.35, 0.0}, Eigen::Matrix3d::Identity() * 1e-4, 0.0, "R-M-L", {}}};
       obs.none_log_likelihood = none_ll;
       last = est.Update(obs);
-      if (k == 0) EXPECT_EQ(last.outcome, UpdateSummary::Outcome::kAllGated) << none_ll;
+      if (k == 0) {
+        EXPECT_EQ(last.outcome, UpdateSummary::Outcome::kAllGated) << none_ll;
+      }
     }
     if (none_ll < 0.0) {
       EXPECT_EQ(last.outcome, UpdateSummary::Outcome::kReinitialised) << last.message;

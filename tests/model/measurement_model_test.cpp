@@ -109,12 +109,13 @@ TEST(MeasurementModel, FrameFollowsTheSeedsLaws) {
   EXPECT_NEAR(decades, 3.0, 0.7);
 }
 
-TEST(MeasurementModel, RenderedSensorsCrossRangeGrowsAsRangeToThePowerOneAndAHalf) {
-  // Default noise: edges located over f 0.042 m / x_c rows, so their pixel std grows as
-  // sqrt(x_c) (SensorNoise::EdgeSigmaPx) and y as r^1.5 (docs/design.md).
+TEST(MeasurementModel, RenderedSensorsCrossRangeGrowsAsRangeToTheEdgeExponentPlusOne) {
+  // Default noise: edges located over f 0.042 m / x_c rows of a face whose contrast
+  // falls with range, so their pixel std grows as x_c^0.69 (SensorNoise::EdgeSigmaPx,
+  // fitted to the rendered frames) and y, edge-limited, as r^1.69 (docs/design.md).
   const MeasurementModel m = Default(false);
-  EXPECT_NEAR(m.noise().EdgeSigmaPx(4.0), 0.3, 1e-12);
-  EXPECT_NEAR(m.noise().EdgeSigmaPx(1.0), 0.15, 1e-12);
+  EXPECT_NEAR(m.noise().EdgeSigmaPx(4.0), 0.285, 1e-12);
+  EXPECT_NEAR(m.noise().EdgeSigmaPx(1.0), 0.285 * std::pow(0.25, 0.69), 1e-12);
   EXPECT_NEAR(m.noise().RowSigmaPx(4.0), std::sqrt(0.01 + 0.064 * 0.064), 1e-12);
   std::vector<double> r, sy;
   for (double x : Ranges()) {
@@ -123,7 +124,7 @@ TEST(MeasurementModel, RenderedSensorsCrossRangeGrowsAsRangeToThePowerOneAndAHal
     r.push_back(x);
     sy.push_back(std::sqrt(p.random(1, 1)));
   }
-  EXPECT_NEAR(LogSlope(r, sy), 1.5, 0.2);
+  EXPECT_NEAR(LogSlope(r, sy), 1.69, 0.2);
 }
 
 TEST(MeasurementModel, RandomPartAgreesWithTheCramerRaoBound) {

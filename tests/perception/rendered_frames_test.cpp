@@ -418,17 +418,17 @@ TEST(RenderedFrames, LoadsAppearanceTellsItFromABlock) {
                                 with, without, 0.01);
 }
 
-// All three blocks in view at 3.1 m. The left block's own segment can pass for a box
-// hiding it (the occluder explanation), and without the floor band that reading wins by
-// 0.3 nats: the block is left out. Its sides' edges reach the floor, which a hanging
-// load's do not; with that evidence the complete assignment is best.
+// At 2.35 m a load box hangs 4 cm in front of the left block, of which 11 columns show.
+// The box's segment (0.106 m wide) can pass for the left block, and without the floor
+// band that reading wins by 4.4 nats. A block's sides reach the floor, a hanging load's
+// do not; with that evidence the left block is left out, as it should be.
 TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
   PerceptionOptions with;
-  with.appearance_evidence = false;  // the floor band alone (appearance mends this frame too)
+  with.appearance_evidence = false;  // the floor band alone
   PerceptionOptions without = with;
   without.floor_band_evidence = false;
-  ExpectOptionMendsClutterFrame(4, {3.1121098384147459, 0.14190441992078587, 3.3691152944426133 * kDeg},
-                                with, without, -1.0, /*every_block_in_view=*/true);
+  ExpectOptionMendsClutterFrame(47, {2.3502351392826752, 0.0075476661589636285, 5.2383340965343539 * kDeg}, with,
+                                without, -1.0);
 }
 
 // "None of the hypotheses true" (no block seen, each block in view hidden) on the

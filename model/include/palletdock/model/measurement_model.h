@@ -42,11 +42,14 @@ struct SensorNoise {
   /// 1.5 DN on k R - G - B (k = 2) over the 7-pixel centre-of-gravity window of a 1.2 px
   /// stripe of 220 DN at 1 m (docs/design.md, "Measurement model").
   double row_sigma_per_m_px{0.016};
-  double edge_sigma_px{0.3};  ///< std of a block edge's column at edge_sigma_ref_depth_m (s_p)
+  double edge_sigma_px{0.285};  ///< std of a block edge's column at edge_sigma_ref_depth_m (s_p)
   /// A block edge is located over the face's rows below the stripe, f 0.042 m / x_c of
-  /// them, so its column's std grows as sqrt(x_c): EdgeSigmaPx(x_c) =
+  /// them, so its column's std grows at least as sqrt(x_c): EdgeSigmaPx(x_c) =
   /// edge_sigma_px (x_c / edge_sigma_ref_depth_m)^edge_sigma_depth_exponent (0: constant).
-  double edge_sigma_depth_exponent{0.5};
+  /// The defaults are fitted to the rendered frames' edge noise, 0.11 px at 1 m and 0.285
+  /// px at 4 m (docs/design.md, "Edges"): exponent 0.69, the row count's 0.5 and the
+  /// face's contrast falling with range.
+  double edge_sigma_depth_exponent{0.69};
   double edge_sigma_ref_depth_m{4.0};
   /// The share of an edge's column variance that stays the same over the frames taken at
   /// one posture (the edge's sub-pixel position against the pixel grid does not change
