@@ -368,13 +368,33 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         for (int k = a; k <= b; k += std::max(1, (b - a) / 8))
           var = std::max(
               var, camera_.PointCovariance({det.peaks[k].u_px, det.peaks[k].v_px}, 0.0, row_sigma(k))(0, 0));
+        // The stripe's brightness: a face turned from the laser returns less light, so
+        // a change of the mean log amplitude where the run bends is evidence of the bend
+        // (its t^2 added to the geometric gain), which the range noise alone may hide.
+        std::vector<double> la_sum(1, 0.0), la_sq(1, 0.0);
+        if (options_.bend_amplitude_evidence)
+          for (int k = a; k <= b; ++k) {
+            const double l = std::log(std::max(1.0f, det.peaks[k].amplitude));
+            la_sum.push_back(la_sum.back() + l);
+            la_sq.push_back(la_sq.back() + l * l);
+          }
+        auto amplitude_t2 = [&](int m) {
+          if (!options_.bend_amplitude_evidence) return 0.0;
+          const double nl = m - a + 1, nr = b - m, n = nl + nr;
+          const double sl = la_sum[m - a + 1], sr = la_sum[b - a + 1] - sl;
+          const double ql = la_sq[m - a + 1], qr = la_sq[b - a + 1] - ql;
+          const double ss = (ql - sl * sl / nl) + (qr - sr * sr / nr);
+          const double pooled = std::max(ss / std::max(n - 2.0, 1.0), 1e-6);
+          const double d = sl / nl - sr / nr;
+          return nl * nr / n * d * d / pooled;
+        };
         int best = -1;
         double best_gain = 0.0;
         for (int m = a + min_piece - 1; m <= b - min_piece; ++m) {
           const auto l = sse(a, m), r = sse(m + 1, b);
           double dang = std::abs(l.second - r.second);
           dang = std::min(dang, 3.14159265358979323846 - dang);
-          const double gain = (all - l.first - r.first) / std::max(var, 1e-12);
+          const double gain = (all - l.first - r.first) / std::max(var, 1e-12) + amplitude_t2(m);
           if (dang > options_.bend_min_rad && gain > best_gain) best_gain = gain, best = m;
         }
         if (best >= 0 && best_gain > options_.bend_chi2) {

@@ -328,16 +328,16 @@ TEST(RenderedFrames, OneBlockOccludedLeavesItUnassignedAndThePoseGood) {
 // A clutter frame (scene, camera and noise seeds k + 7000, 9000, 5000) at `truth`, the
 // calibration error off, with a prior ROI of 3 cm / 2 deg about the truth.
 struct ClutterFrame {
-  ClutterFrame(int k, const Pose2& truth)
-      : scenario(Load()),
+  ClutterFrame(int k, const Pose2& truth, const std::string& name = "clutter")
+      : scenario(Load(name)),
         scene(scenario, 7000 + k),
         renderer(scene, sim::DrawTrueCamera(scenario.camera, scenario.sensor_noise, 9000 + k), scenario.render),
         frame(renderer.Render(truth, 5000 + k)) {
     prior.mean = truth.Vector();
     prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
   }
-  static Scenario Load() {
-    Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
+  static Scenario Load(const std::string& name) {
+    Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/" + name + ".json");
     s.sensor_noise.calibration_error = false;
     return s;
   }
@@ -355,11 +355,11 @@ struct ClutterFrame {
 // left out.
 void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOptions& with,
                                    const PerceptionOptions& without, double min_dx_m,
-                                   bool every_block_in_view = false) {
+                                   bool every_block_in_view = false, const std::string& scenario = "clutter") {
   auto is_true = [&](const PoseHypothesis& h, const PerceptionDetails& d, const sim::FrameTruth& t) {
     return mission::TrueAssociation(h, d, t, /*allow_missed_blocks=*/!every_block_in_view);
   };
-  const ClutterFrame c(k, truth);
+  const ClutterFrame c(k, truth, scenario);
   const Scenario& s = c.scenario;
   const sim::RenderedFrame& f = c.frame;
   const Gaussian3& prior = c.prior;
@@ -429,6 +429,21 @@ TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
   without.floor_band_evidence = false;
   ExpectOptionMendsClutterFrame(47, {2.3502351392826752, 0.0075476661589636285, 5.2383340965343539 * kDeg}, with,
                                 without, -1.0);
+}
+
+// The seed's noisy sensor (scenarios/paper.json: 2.6 px row noise, about 4 cm of range
+// per sample) at 1 m: the right block's front face and the inner side face the camera
+// sees stay one run, 0.139 m wide, since against that noise the bend's geometry alone
+// does not reach the split threshold. The side face, lit at about 15 deg, returns less
+// light; with the change of log amplitude added to the bend test the run splits at the
+// corner and all three blocks are found. Without it the right block is left out and the
+// heading is 11 mrad off.
+TEST(RenderedFrames, DimmerSideFaceSplitsOffItsBlocksFrontFace) {
+  PerceptionOptions with;
+  PerceptionOptions without = with;
+  without.bend_amplitude_evidence = false;
+  ExpectOptionMendsClutterFrame(40, {0.99981938635788892, -0.0024480405903192382, -0.2730550619819373 * kDeg}, with,
+                                without, -1.0, /*every_block_in_view=*/true, "paper");
 }
 
 // "None of the hypotheses true" (no block seen, each block in view hidden) on the

@@ -105,6 +105,9 @@ struct PerceptionOptions {
   double amplitude_jump{3.0};  ///< a stripe brightness ratio between neighbours splitting a segment (side faces)
   double bend_chi2{50.0};      ///< a run is split where two lines fit better by this (in range variances)
   double bend_min_rad{0.35};   ///< and differ in direction by more than this (bevels 45 deg, sides 90 deg)
+  /// The bend test adds the t^2 of the change in mean log stripe amplitude at the split
+  /// (a side face, lit at a grazing angle, is dimmer than the front face).
+  bool bend_amplitude_evidence{true};
   int max_column_gap{2};       ///< missing columns tolerated inside a segment
   double min_segment_m{0.03};  ///< shorter segments cannot be a block's face
   double max_segment_m{0.25};
