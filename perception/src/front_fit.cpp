@@ -55,10 +55,12 @@ struct CameraConst {
 /// origin along its y axis (every front block's face lies on it), and d(row)/d(pose).
 /// The face line is a + q e, a = (x, y), e = (-sin theta, cos theta), so
 /// t = ((x - ox) c + (y - oy) s) / (dx c + dy s); the row's derivative along the ray is
-/// -f h k / xc^2, k the ray direction's x in the camera's unrotated frame. False where the
-/// ray is parallel to the face or meets it behind the camera.
+/// -f h k / xc^2, k the ray direction's x in the camera's unrotated frame. False only
+/// where it is undefined (the ray parallel to the face, or the point in the camera's
+/// focal plane); a pose that puts the face behind the camera gets its finite residual,
+/// so that the solver can walk back from a poor start.
 bool StripeRowAndJacobian(const CameraConst& cam, double ox, double oy, double dx, double dy, const double* pose,
-                          double c, double s, double* v, double* dv_dpose) {
+                          double c, double s, double* v, double* dv_dpose, double* t_out = nullptr) {
   const double den = dx * c + dy * s;
   if (std::abs(den) < 1e-12) return false;
   const double wx = pose[0] - ox, wy = pose[1] - oy;
@@ -67,7 +69,8 @@ bool StripeRowAndJacobian(const CameraConst& cam, double ox, double oy, double d
   const double px = ox + t * dx - cam.mx, py = oy + t * dy - cam.my;
   const double xu = cam.cos_yaw * px + cam.sin_yaw * py;
   const double xc = xu * cam.cos_phi + cam.h * cam.sin_phi;
-  if (t <= 0.0 || xc <= 0.0) return false;
+  if (std::abs(xc) < 1e-12) return false;
+  if (t_out != nullptr) *t_out = t;
   *v = cam.cy + cam.f * (cam.h * cam.cos_phi - xu * cam.sin_phi) / xc;
   if (dv_dpose != nullptr) {
     const double k = cam.cos_yaw * dx + cam.sin_yaw * dy;
@@ -185,8 +188,10 @@ std::optional<std::pair<double, Eigen::RowVector3d>> StripeRowJacobian(const Ran
   const CameraConst cam(camera);
   const auto [o, d] = camera.ColumnRay(u);
   const double pose[3] = {X_VP.x, X_VP.y, X_VP.theta};
-  double v = 0.0, J[3];
-  if (!StripeRowAndJacobian(cam, o.x(), o.y(), d.x(), d.y(), pose, std::cos(X_VP.theta), std::sin(X_VP.theta), &v, J))
+  double v = 0.0, J[3], t = 0.0;
+  if (!StripeRowAndJacobian(cam, o.x(), o.y(), d.x(), d.y(), pose, std::cos(X_VP.theta), std::sin(X_VP.theta), &v, J,
+                            &t) ||
+      t <= 0.0 || !camera.Project(o + t * d))
     return std::nullopt;
   return std::make_pair(v, Eigen::RowVector3d(J[0], J[1], J[2]));
 }
