@@ -89,8 +89,11 @@ TEST(RidgeFilter, KeepsAThinLineAndRemovesFlatRedAndSteps) {
   for (int u = 0; u < img.cols; ++u) {
     EXPECT_EQ(r.at<std::uint8_t>(80, u), 70 - 40);  // the line above the floor
     EXPECT_EQ(r.at<std::uint8_t>(79, u), 55 - 40);
-    for (int v = 0; v < img.rows; ++v)
-      if (std::abs(v - 80) > 1) EXPECT_EQ(r.at<std::uint8_t>(v, u), 0) << "row " << v;  // flat, step, border
+    for (int v = 0; v < img.rows; ++v) {
+      if (std::abs(v - 80) > 1) {
+        EXPECT_EQ(r.at<std::uint8_t>(v, u), 0) << "row " << v;  // flat, step, border
+      }
+    }
   }
   // With the ridge heights the Radon line is the stripe, not the face's rows; on the
   // plain filtered image it lies on the brighter face's rows, beyond the peak search's
