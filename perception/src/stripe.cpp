@@ -463,23 +463,70 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
       cog_w = std::clamp(static_cast<int>(std::lround(widths[widths.size() / 2])), 2, kPad - 2);
     }
   }
+  // A column's offset by the wide centre of gravity over +-w. On a clipped profile the
+  // brightest pixel is the plateau's first: the window is centred on the plateau and
+  // widened by the plateau's half length, so that it stays symmetric about the stripe (a
+  // window hanging off one end biases the row by up to half the plateau, by an amount
+  // that changes with the brightness along a face).
+  auto wide_offset = [](const Column& col, int w) {
+    if (!col.saturated) return WideCentreOfGravity(col.prof, col.n, col.i0, w);
+    int l = col.i0, r = col.i0;
+    while (l > 0 && col.red[l - 1] == 255) --l;
+    while (r < col.n - 1 && col.red[r + 1] == 255) ++r;
+    return CentreOfGravityOver(col.prof, col.n, l - w, r + w) - col.i0;
+  };
+  // The window from a few candidates as wide as that width and wider: the one whose rows
+  // scatter least about straight lines through runs of 15 neighbouring columns
+  // (a face's stripe is straight in the image), by the median of the runs' residual
+  // variances. Where the row noise is speckle, a window wider than the stripe averages
+  // more of it; where it is read noise, a wider window adds it.
+  if (options.estimator == PeakEstimator::kCentreOfGravityWide && options.choose_window) {
+    constexpr int kRun = 15;
+    std::vector<int> candidates;
+    for (const double f : {1.0, 1.5, 2.0, 2.5}) {
+      const int w = std::clamp(static_cast<int>(std::lround(f * cog_w)), 2, kPad - 2);
+      if (candidates.empty() || w != candidates.back()) candidates.push_back(w);
+    }
+    double best_score = std::numeric_limits<double>::infinity();
+    int best_w = cog_w;
+    std::vector<double> scores;
+    for (const int w : candidates) {
+      scores.clear();
+      std::size_t i = 0;
+      while (i + kRun <= columns.size()) {
+        double su = 0, sv = 0, suu = 0, suv = 0, svv = 0, prev = 0;
+        bool ok = true;
+        for (int k = 0; k < kRun && ok; ++k) {
+          const Column& col = columns[i + k];
+          ok = k == 0 || col.u == columns[i + k - 1].u + 1;
+          if (!ok) break;
+          const double v = col.a + col.i0 + wide_offset(col, w);
+          ok = std::isfinite(v) && (k == 0 || std::abs(v - prev) < 8.0);
+          prev = v;
+          const double u = k;
+          su += u, sv += v, suu += u * u, suv += u * v, svv += v * v;
+        }
+        if (!ok) {
+          ++i;
+          continue;
+        }
+        const double n = kRun, cuu = suu - su * su / n, cuv = suv - su * sv / n, cvv = svv - sv * sv / n;
+        scores.push_back((cvv - cuv * cuv / cuu) / (n - 2.0));
+        i += kRun;
+      }
+      if (scores.size() < 5) break;
+      std::nth_element(scores.begin(), scores.begin() + scores.size() / 2, scores.end());
+      const double score = scores[scores.size() / 2];
+      if (score < best_score) best_score = score, best_w = w;
+    }
+    cog_w = best_w;
+  }
   // Pass 2: the sub-pixel offsets.
   peaks.reserve(columns.size());
   for (const Column& col : columns) {
     double off = std::numeric_limits<double>::quiet_NaN();
     if (options.estimator == PeakEstimator::kCentreOfGravityWide) {
-      // On a clipped profile the brightest pixel is the plateau's first: centre the window
-      // on the plateau and widen it by the plateau's half length, so that it stays
-      // symmetric about the stripe (a window hanging off one end biases the row by up to
-      // half the plateau, by an amount that changes with the brightness along a face).
-      if (col.saturated) {
-        int l = col.i0, r = col.i0;
-        while (l > 0 && col.red[l - 1] == 255) --l;
-        while (r < col.n - 1 && col.red[r + 1] == 255) ++r;
-        off = CentreOfGravityOver(col.prof, col.n, l - cog_w, r + cog_w) - col.i0;
-      } else {
-        off = WideCentreOfGravity(col.prof, col.n, col.i0, cog_w);
-      }
+      off = wide_offset(col, cog_w);
     } else if (col.saturated) {
       // A clipped profile keeps its symmetric flanks: the Blais-Rioux zero crossing (over
       // +-2 px) still finds its centre; the plateau's centre only when that fails.

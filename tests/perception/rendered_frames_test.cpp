@@ -136,6 +136,47 @@ TEST(RenderedFrames, WideCentreOfGravityHasTheSmallestRowErrorOnBlockFaces) {
   EXPECT_EQ(PeakOptions{}.estimator, PeakEstimator::kCentreOfGravityWide);
 }
 
+// The per-frame window of the wide centre of gravity: on the seed's speckled sensor
+// (scenarios/paper.json, 2.6 px rows) at 1 m the window the rows' local scatter picks
+// (about twice the stripe's width) lowers the face rows' error; on the default sensor
+// it changes little. Row errors against the truth over block-face columns, each frame's
+// own scene; the rms of n correlated errors (neighbour correlation 0.65 on paper) is known
+// to about 1 / sqrt(n / 3), 4 % over the ~2000 columns here, against a measured margin of
+// 29 % (1.24 against 1.74 px on 60 frames, scratch harness).
+TEST(RenderedFrames, ChosenCentreOfGravityWindowLowersSpeckledRowsError) {
+  auto rms = [](const std::string& name, double range, bool choose) {
+    Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/" + name + ".json");
+    s.sensor_noise.calibration_error = false;
+    double sum2 = 0.0;
+    int n = 0;
+    for (std::uint64_t k = 1; k <= 10; ++k) {
+      Rig rig(s, k);
+      const sim::RenderedFrame f = rig.renderer.Render({range, 0.0, 0.0}, 100 + k);
+      PerceptionDetails d;
+      rig.perception.Process(f.image, std::nullopt, &d);
+      if (d.lines.empty()) continue;
+      PeakOptions po;
+      po.choose_window = choose;
+      for (const StripePeak& p : FindStripePeaks(f.image, d.roi, d.lines, po)) {
+        const sim::ColumnTruth& c = f.truth.columns[static_cast<std::size_t>(p.u_px)];
+        if (c.label != sim::SurfaceLabel::kBlockFace || !c.drawn) continue;
+        const double e = p.v_px - c.row_px;
+        if (std::abs(e) > 15.0) continue;  // another surface's stripe in that column
+        sum2 += e * e;
+        ++n;
+      }
+    }
+    EXPECT_GT(n, 500) << name;
+    return std::sqrt(sum2 / std::max(n, 1));
+  };
+  const double paper_on = rms("paper", 1.0, true), paper_off = rms("paper", 1.0, false);
+  const double default_on = rms("default", 2.5, true), default_off = rms("default", 2.5, false);
+  std::printf("paper at 1 m: %.3f px chosen, %.3f px fixed; default at 2.5 m: %.4f, %.4f px\n", paper_on, paper_off,
+              default_on, default_off);
+  EXPECT_LT(paper_on, 0.85 * paper_off);
+  EXPECT_NEAR(default_on, default_off, 0.05 * default_off);
+}
+
 // The covariance perception reports describes its scatter on rendered frames: the
 // effective row noise (SensorNoise::RowSigmaPx, correlation and range term included)
 // and the edge noise (EdgeSigmaPx) are those of the rendered sensor.

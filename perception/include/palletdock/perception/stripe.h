@@ -151,6 +151,9 @@ struct PeakOptions {
   /// Peaks below this fraction of the 90th percentile of the columns' peaks are dropped.
   double relative_amplitude{0.3};
   PeakEstimator estimator{PeakEstimator::kCentreOfGravityWide};  ///< chosen by measured error (docs/perception.md)
+  /// The wide centre of gravity's window chosen per frame among 1, 1.5, 2 and 2.5 times
+  /// the stripe's width, by the rows' scatter about local lines (FindStripePeaks).
+  bool choose_window{true};
   void Validate(const std::string& name = "peaks") const;
 };
 
