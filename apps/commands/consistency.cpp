@@ -67,6 +67,9 @@ int Run(const Options& o) {
               r.nees_mean, r.nees_mixture_mean, r.nees_true_association_mean, r.nees_band[0], r.nees_band[1], r.fraction_in_band,
               r.true_association_top_rate, static_cast<int>(std::lround(r.true_association_top_rate * r.trials)),
               r.trials, 1e3 * r.rms.x(), 1e3 * r.rms.y(), 1e3 * r.rms.z(), r.lost_trials, r.reinitialisations);
+  std::printf("  %d trial(s) end with a NEES beyond chi-square(3)'s 0.999 quantile (16.27: gross failures); the\n"
+              "  other %d trials' mean NEES at the last stop %.3f\n",
+              r.final_outlier_trials, r.trials - r.final_outlier_trials, r.final_nees_mean_without_outliers);
   if (!r.worst.empty()) {
     std::printf("\nthe %zu largest NEES (trial seed, stop): error and reported std of the top component\n",
                 r.worst.size());

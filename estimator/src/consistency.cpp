@@ -266,6 +266,7 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
   ConsistencyReport report;
   report.trials = options.trials;
   int true_top_end = 0;
+  const double outlier_nees = ChiSquareQuantile(0.999, 3.0);  // 16.27
   std::vector<WorstStop> worst;
   const auto keep_worst = [&] {
     const std::size_t n_keep = std::min(worst.size(), static_cast<std::size_t>(options.worst));
@@ -351,6 +352,11 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
       if (k == K - 1) {
         true_top_end += true_top ? 1 : 0;
         report.lost_trials += estimator.belief().lost ? 1 : 0;
+        if (nees > outlier_nees) {
+          ++report.final_outlier_trials;
+        } else {
+          report.final_nees_mean_without_outliers += nees;
+        }
       }
     }
   }
@@ -384,6 +390,8 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
     report.steps.push_back(s);
   }
   if (steps_with_true > 0) report.nees_true_association_mean /= steps_with_true;
+  if (report.final_outlier_trials < options.trials)
+    report.final_nees_mean_without_outliers /= options.trials - report.final_outlier_trials;
   report.nees_band = band;
   report.fraction_in_band = static_cast<double>(in_band) / K;
   report.true_association_top_rate = true_top_end / n;
@@ -406,6 +414,8 @@ std::string ConsistencyReportToJson(const ConsistencyReport& r) {
   j["lost_trials"] = r.lost_trials;
   j["reinitialisations"] = r.reinitialisations;
   j["nees_true_association_mean"] = r.nees_true_association_mean;
+  j["final_outlier_trials"] = r.final_outlier_trials;
+  j["final_nees_mean_without_outliers"] = r.final_nees_mean_without_outliers;
   j["steps"] = nlohmann::json::array();
   for (const StepStatistics& s : r.steps)
     j["steps"].push_back({{"step", s.step},

@@ -83,6 +83,7 @@ void ValidateObservation(const Observation& o, double belief_time_s) {
     if (h.size_sensitivity && !h.size_sensitivity->allFinite())
       throw ValidationError(f + ".size_sensitivity", "has a non-finite value");
     if (h.posture_covariance) ValidateCovariance(*h.posture_covariance, f + ".posture_covariance", /*semidefinite_ok=*/true);
+    if (h.anchor_covariance) ValidateCovariance(*h.anchor_covariance, f + ".anchor_covariance");
     // A history is its hypotheses' labels joined by '|' (ChildLabel): a label holding
     // '|', or two hypotheses of one frame with one label, would make two histories one.
     if (h.label.find('|') != std::string::npos)
@@ -450,7 +451,18 @@ UpdateSummary Estimator::Update(const Observation& o) {
         continue;
       }
       accepted[j] = true;
-      const double log_det = 2.0 * llt.matrixL().toDenseMatrix().diagonal().array().log().sum();
+      // The weight scores the pose against the prediction with the covariance of what the
+      // hypothesis's log-likelihood left unscored (its first block alone), where given:
+      // the fit's covariance in its place, their difference added where it is positive.
+      double d2_w = d2, log_det = 2.0 * llt.matrixL().toDenseMatrix().diagonal().array().log().sum();
+      if (options_.anchor_scoring && h.anchor_covariance) {
+        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(Symmetric(*h.anchor_covariance - h.covariance));
+        const Eigen::Matrix3d extra =
+            es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).asDiagonal() * es.eigenvectors().transpose();
+        const Eigen::LLT<Eigen::Matrix3d> llt_w(Symmetric(S_inn + extra));
+        d2_w = nu.dot(llt_w.solve(nu));
+        log_det = 2.0 * llt_w.matrixL().toDenseMatrix().diagonal().array().log().sum();
+      }
       const Eigen::Matrix3d K = llt.solve(P_xz.transpose()).transpose();  // P_xz S^-1
       MixtureComponent child;
       child.gaussian.mean = m + K * nu;
@@ -464,7 +476,7 @@ UpdateSummary Estimator::Update(const Observation& o) {
       ConsiderCross child_c = C - K * P_zc;
       if (!consider) child_c.leftCols<kConsiderParameters>().setZero();
       child_cross.push_back(child_c);
-      log_w.push_back(log_w_parent + log_detect - 0.5 * (d2 + log_det + 3.0 * log_2pi) + log_p[j]);
+      log_w.push_back(log_w_parent + log_detect - 0.5 * (d2_w + log_det + 3.0 * log_2pi) + log_p[j]);
     }
     if (missed_child) {
       children.push_back({0.0, parent.gaussian, parent.label + "|-"});

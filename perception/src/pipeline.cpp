@@ -96,6 +96,13 @@ void PerceptionOptions::Validate(const std::string& name) const {
     throw ValidationError(name + ".colour_stripe_clearance_px",
                           "must be in 1..20 (" + std::to_string(colour_stripe_clearance_px) + ")");
   positive("band_edge_min", band_edge_min);
+  positive("below_stripe_edge_min", below_stripe_edge_min);
+  if (below_stripe_clearance_px < 0 || below_stripe_clearance_px > 50)
+    throw ValidationError(name + ".below_stripe_clearance_px",
+                          "must be in 0..50 (" + std::to_string(below_stripe_clearance_px) + ")");
+  if (below_stripe_min_rows < 2 || below_stripe_min_rows > 100)
+    throw ValidationError(name + ".below_stripe_min_rows",
+                          "must be in 2..100 (" + std::to_string(below_stripe_min_rows) + ")");
   if (band_edge_half_window_px < 1 || band_edge_half_window_px > 10)
     throw ValidationError(name + ".band_edge_half_window_px",
                           "must be in 1..10 (" + std::to_string(band_edge_half_window_px) + ")");
@@ -108,7 +115,10 @@ void PerceptionOptions::Validate(const std::string& name) const {
                                     std::pair{"deck_edge_rate_clutter", deck_edge_rate_clutter},
                                     std::pair{"floor_edge_rate_block", floor_edge_rate_block},
                                     std::pair{"floor_edge_rate_load", floor_edge_rate_load},
-                                    std::pair{"floor_edge_rate_clutter", floor_edge_rate_clutter}})
+                                    std::pair{"floor_edge_rate_clutter", floor_edge_rate_clutter},
+                                    std::pair{"below_edge_rate_block", below_edge_rate_block},
+                                    std::pair{"below_edge_rate_load", below_edge_rate_load},
+                                    std::pair{"below_edge_rate_clutter", below_edge_rate_clutter}})
     if (!(rate > 0.0 && rate < 1.0))
       throw ValidationError(name + "." + field, "must be in (0, 1) (" + std::to_string(rate) + ")");
   if (min_points < 3) throw ValidationError(name + ".min_points", "must be >= 3 (" + std::to_string(min_points) + ")");
@@ -623,6 +633,67 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       }
     }
   }
+  // Per candidate segment, the strongest horizontal edge of its face below the stripe
+  // (PerceptionOptions::below_stripe_evidence).
+  det.below_stripe_edge.assign(det.segments.size(), kNaN);
+  if (options_.below_stripe_evidence) {
+    const double h_bottom = options_.floor_band_top_m - cp.laser_height_m;
+    auto intensity = [&](int u, double v) {  // G + B, linear between rows
+      const int r = static_cast<int>(std::floor(v));
+      const double t = v - r;
+      const auto* a = bgr.ptr<std::uint8_t>(r) + 3 * u;
+      const auto* b = bgr.ptr<std::uint8_t>(r + 1) + 3 * u;
+      return (1.0 - t) * (a[0] + a[1]) + t * (b[0] + b[1]);
+    };
+    for (int k : cand) {
+      const Segment& sk = det.segments[k];
+      const int trim = sk.Samples() >= 8 ? sk.Samples() / 4 : 0;
+      struct Column {
+        double u_top, u_bottom, v_top, v_bottom;
+      };
+      std::vector<Column> cols;
+      std::vector<double> rows;
+      for (int i = sk.first + trim; i <= sk.last - trim; ++i) {
+        const Eigen::Vector2d& q = det.points_V[static_cast<std::size_t>(i)];
+        if (!q.allFinite()) continue;
+        const auto bottom = camera_.ProjectAbovePlane(q, h_bottom);
+        const auto at = camera_.Project(q);
+        if (!bottom || !at) continue;
+        const StripePeak& pk = det.peaks[static_cast<std::size_t>(i)];
+        const Column c{pk.u_px, pk.u_px + bottom->x() - at->x(), pk.v_px + options_.below_stripe_clearance_px,
+                       bottom->y()};
+        if (!(c.v_bottom > c.v_top) || c.v_top < 0.0 || c.v_bottom > bgr.rows - 2.0 ||
+            std::min(c.u_top, c.u_bottom) < 0.0 || std::max(c.u_top, c.u_bottom) > bgr.cols - 1.0)
+          continue;
+        cols.push_back(c);
+        rows.push_back(c.v_bottom - c.v_top);
+      }
+      if (cols.size() < 3) continue;
+      std::nth_element(rows.begin(), rows.begin() + static_cast<std::ptrdiff_t>(rows.size() / 2), rows.end());
+      const int n = static_cast<int>(std::lround(rows[rows.size() / 2]));
+      if (n < options_.below_stripe_min_rows) continue;
+      std::vector<double> profile(static_cast<std::size_t>(n + 1), 0.0);
+      for (const Column& c : cols)
+        for (int r = 0; r <= n; ++r) {
+          const double t = static_cast<double>(r) / n;
+          const int u = static_cast<int>(std::lround(c.u_top + t * (c.u_bottom - c.u_top)));
+          profile[static_cast<std::size_t>(r)] += intensity(u, c.v_top + t * (c.v_bottom - c.v_top));
+        }
+      double strongest = 0.0;
+      for (int r = 1; r < n; ++r)
+        strongest = std::max(strongest, std::abs(profile[static_cast<std::size_t>(r + 1)] -
+                                                 profile[static_cast<std::size_t>(r - 1)]) /
+                                            (2.0 * static_cast<double>(cols.size())));
+      det.below_stripe_edge[static_cast<std::size_t>(k)] = strongest;
+    }
+  }
+  auto below_evidence = [&](int k, double rate) {
+    const double s = det.below_stripe_edge[static_cast<std::size_t>(k)];
+    if (!std::isfinite(s)) return 0.0;
+    const double rc = options_.below_edge_rate_clutter;
+    return s >= options_.below_stripe_edge_min ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
+  };
+  for (int k : cand) load_band_evidence[static_cast<std::size_t>(k)] += below_evidence(k, options_.below_edge_rate_load);
   // The appearance evidence of a hypothesis's assigned segments: per feature, the
   // segments' medoid (the one nearest all others) is the pallet's reference, and each
   // other segment's difference from it is scored, k - 1 contrasts for k segments.
@@ -856,6 +927,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
           ll += deck_evidence(p_V, u_end, options_.deck_edge_rate_block);
         ll += floor_evidence(p_V, u_end, options_.floor_edge_rate_block);
       }
+      ll += below_evidence(c.hypothesis.segment_of_block[j], options_.below_edge_rate_block);
     }
     ll += appearance_evidence(c.hypothesis.segment_of_block);
     const Pose2 X_PV = Inverse(c.fit.X_VP);
@@ -920,11 +992,48 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       if (e.kind == EdgeKind::kFlatEnd && side_edges(c.edges, e.block, e.side) == 1) ll += options_.log_missed_bevel;
     return ll;
   };
-  // The pose's log-density under the prior (its covariance plus the fit's), for ranking.
+  // The covariance of the pose that the first assigned block's segment gives alone: its
+  // line's depth and slope with half the coplanarity and parallelism slack each, and its
+  // midpoint along the line with half the spacing's variance, as the geometry terms take
+  // them (they score the other blocks given this one). Through the block's place on the
+  // front: theta = -atan(slope), the pallet's origin c_j back along the face from the
+  // midpoint. The fit's covariance instead where the segment has no line.
+  auto anchor_covariance = [&](const Candidate& c) -> Eigen::Matrix3d {
+    int j0 = -1;
+    for (int j = 0; j < n_blocks && j0 < 0; ++j)
+      if (c.hypothesis.segment_of_block[static_cast<std::size_t>(j)] >= 0) j0 = j;
+    if (j0 < 0) return c.fit.covariance;
+    const int k = c.hypothesis.segment_of_block[static_cast<std::size_t>(j0)];
+    const SegmentLine& l = seg_lines[static_cast<std::size_t>(k)];
+    if (!l.valid) return c.fit.covariance;
+    const double cy = pallet_.front_blocks[static_cast<std::size_t>(j0)].center_y_m;
+    const double y_mid = midpoint(det.segments[static_cast<std::size_t>(k)]).y();
+    auto pose = [&](const Eigen::Vector3d& q) {  // q: depth at l.y, slope, place along the line
+      const double b = q(1), y = y_mid + q(2) / std::sqrt(1.0 + b * b);
+      const Eigen::Vector2d m(q(0) + b * (y - l.y), y);
+      const double th = -std::atan(b);
+      return Eigen::Vector3d(m.x() + cy * std::sin(th), m.y() - cy * std::cos(th), th);
+    };
+    const Eigen::Vector3d q0(l.x, l.slope, 0.0);
+    const double ps = options_.parallel_sigma_rad * (1.0 + l.slope * l.slope);
+    const Eigen::Vector3d var(l.var_x + 0.5 * options_.coplanar_sigma_m * options_.coplanar_sigma_m,
+                              l.var_slope + 0.5 * ps * ps, 0.5 * options_.spacing_sigma_m * options_.spacing_sigma_m);
+    Eigen::Matrix3d J;
+    for (int i = 0; i < 3; ++i) {
+      const double h = 1e-6 * std::max(1.0, std::abs(q0(i)));
+      Eigen::Vector3d a = q0, b = q0;
+      a(i) += h, b(i) -= h;
+      J.col(i) = (pose(a) - pose(b)) / (2.0 * h);
+    }
+    const Eigen::Matrix3d A = J * var.asDiagonal() * J.transpose();
+    return 0.5 * (A + A.transpose());
+  };
+  // The pose's log-density under the prior (its covariance plus the first block's
+  // alone, as the estimator scores it), for ranking.
   auto log_prior = [&](const Candidate& c) {
     if (!prior) return 0.0;
     Gaussian3 g = *prior;
-    g.covariance += c.fit.covariance;
+    g.covariance += options_.anchor_scoring ? anchor_covariance(c) : c.fit.covariance;
     const double d2 = g.Mahalanobis2(c.fit.X_VP.Vector());
     return -0.5 * d2 - 0.5 * std::log(g.covariance.determinant());
   };
@@ -1276,6 +1385,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     if (c.fit.has_calibration_sensitivity) c.hypothesis.calibration_sensitivity = c.fit.calibration_sensitivity;
     if (c.fit.has_size_sensitivity) c.hypothesis.size_sensitivity = c.fit.size_sensitivity;
     if (c.fit.has_posture_covariance) c.hypothesis.posture_covariance = c.fit.posture_covariance;
+    if (options_.anchor_scoring) c.hypothesis.anchor_covariance = anchor_covariance(c);
     obs.hypotheses.push_back(c.hypothesis);
     det.fits.push_back(c.fit);
     det.edges.push_back(c.edges);

@@ -170,6 +170,7 @@ void ValidateObservation(const v1::Observation& m, const ValidationContext& c, c
       ValidateCovariance(MatrixFromRowMajor(h.posture_covariance()), hf + ".posture_covariance",
                          /*semidefinite_ok=*/true);
     }
+    if (h.anchor_covariance_size() != 0) CheckCovariance(h.anchor_covariance(), hf + ".anchor_covariance");
   }
   if (m.has_none_log_likelihood()) CheckFinite(m.none_log_likelihood(), f + ".none_log_likelihood");
   CheckTime(m.time_s(), c, f + ".time_s");
@@ -412,6 +413,7 @@ v1::Observation ToProto(const Observation& o) {
       for (int r = 0; r < 3; ++r)
         for (int k = 0; k < kSizeParameters; ++k) mh->add_size_sensitivity((*h.size_sensitivity)(r, k));
     if (h.posture_covariance) MatrixToRowMajor(*h.posture_covariance, mh->mutable_posture_covariance());
+    if (h.anchor_covariance) MatrixToRowMajor(*h.anchor_covariance, mh->mutable_anchor_covariance());
   }
   m.set_sequence(o.sequence);
   m.set_time_s(o.time_s);
@@ -444,6 +446,7 @@ Observation FromProto(const v1::Observation& m) {
       h.size_sensitivity = sens;
     }
     if (mh.posture_covariance_size() == 9) h.posture_covariance = MatrixFromRowMajor(mh.posture_covariance());
+    if (mh.anchor_covariance_size() == 9) h.anchor_covariance = MatrixFromRowMajor(mh.anchor_covariance());
     o.hypotheses.push_back(std::move(h));
   }
   o.sequence = m.sequence();

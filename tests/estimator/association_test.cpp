@@ -2,6 +2,7 @@
 // weight goes to one.
 #include <gtest/gtest.h>
 
+#include <Eigen/LU>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -118,6 +119,43 @@ TEST(Association, ClutterChildKeepsThePredictionAgainstAnImplausibleHypothesis) 
   EXPECT_GT(c[0].weight, 0.9);
   EXPECT_EQ(c[0].gaussian.mean, prior.mean);
   EXPECT_EQ(c[1].label, "prior|R-M-L");
+}
+
+// Two readings of one frame with equal log-likelihoods at the predicted pose: one
+// block alone (covariance A), and that block with a second one fitted rigidly
+// (covariance R, tighter), whose log-likelihood already scored the second block given
+// the first. With anchor scoring the second carries A as its anchor_covariance: both
+// are scored against the prediction with P + A, so their weights are equal. Without it
+// the rigid fit's P + R gains 0.5 log(det(P + A) / det(P + R)), counting the second
+// block twice. Either way the update fuses each pose with its own covariance.
+TEST(Association, AnchorCovarianceScoresTheRigidFitAsItsFirstBlockAlone) {
+  const Gaussian3 prior{{2.0, 0.01, 0.02}, Eigen::Vector3d(4e-6, 4e-6, 1e-5).asDiagonal()};
+  const Eigen::Matrix3d A = Eigen::Vector3d(1e-4, 4e-6, 9e-4).asDiagonal();
+  const Eigen::Matrix3d R = Eigen::Vector3d(1e-6, 1e-6, 4e-6).asDiagonal();
+  Observation obs;
+  obs.status = ObservationStatus::kOk;
+  obs.hypotheses = {{Pose2::FromVector(prior.mean), R, 0.0, "_-M-R", {}},
+                    {Pose2::FromVector(prior.mean), A, 0.0, "_-_-R", {}}};
+  obs.hypotheses[0].anchor_covariance = A;
+  for (const bool anchor : {true, false}) {
+    EstimatorOptions o;
+    o.systematic = SystematicNoise::kIgnore;
+    o.use_none_likelihood = false;
+    o.reduction.merge_cost = 0.0;  // keep the two children apart
+    o.anchor_scoring = anchor;
+    Estimator est(o, prior);
+    est.Update(obs);
+    const auto& c = est.belief().mixture.components;
+    ASSERT_EQ(c.size(), 2u);
+    const MixtureComponent& rigid = c[0].label == "prior|_-M-R" ? c[0] : c[1];
+    const MixtureComponent& alone = c[0].label == "prior|_-M-R" ? c[1] : c[0];
+    const double expected =
+        anchor ? 0.0 : 0.5 * std::log((prior.covariance + A).determinant() / (prior.covariance + R).determinant());
+    EXPECT_NEAR(std::log(rigid.weight / alone.weight), expected, 1e-9) << "anchor scoring " << anchor;
+    // The update: P - P (P + R)^-1 P for the rigid fit.
+    const Eigen::Matrix3d P = prior.covariance;
+    EXPECT_LT((rigid.gaussian.covariance - (P - P * (P + R).inverse() * P)).norm(), 1e-15);
+  }
 }
 
 // The observation's own "none of them" alternative (none_log_likelihood) in place of

@@ -82,7 +82,13 @@ TEST(Consistency, ConsiderFilterNeesLiesInTheNinetyFivePercentBand) {
   EXPECT_LE(r.nees_mixture_mean, r.nees_band[1]);
   EXPECT_GE(r.true_association_top_rate, 0.99);
   EXPECT_EQ(r.lost_trials, 0);
+  // Consistent, a trial ends beyond the 0.999 quantile with probability 1e-3: about
+  // Poisson(0.2) of 200, P(3 or more) ~ 1e-3. The others' mean NEES: chi2(3) truncated
+  // there, mean ~2.98, std of a 200-trial mean ~sqrt(6 / 200) = 0.17; 4 stds.
+  EXPECT_LE(r.final_outlier_trials, 2);
+  EXPECT_NEAR(r.final_nees_mean_without_outliers, 3.0, 4.0 * std::sqrt(6.0 / 200.0));
   const nlohmann::json j = nlohmann::json::parse(ConsistencyReportToJson(r));
+  EXPECT_EQ(j["final_outlier_trials"].get<int>(), r.final_outlier_trials);
   EXPECT_EQ(j["nees_mean"].get<double>(), r.nees_mean);
   EXPECT_EQ(j["nees_band"][1].get<double>(), r.nees_band[1]);
   EXPECT_EQ(j["true_association_top_rate"].get<double>(), r.true_association_top_rate);

@@ -427,6 +427,7 @@ void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOp
 TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
   PerceptionOptions with;
   with.deck_band_evidence = false;  // the occluder rule alone (the deck's board is tested below)
+  with.below_stripe_evidence = false;  // the box's bottom edge mends this frame too
   PerceptionOptions without = with;
   without.log_occluder_prior = -1000.0;  // the occluder explanation never the likelier
   ExpectOptionMendsClutterFrame(407, {2.2839452077047886, 0.073335501242597106, 8.2602327245268867 * kDeg}, with,
@@ -441,6 +442,7 @@ TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
 TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
   PerceptionOptions with;
   with.appearance_evidence = false;  // the deck's board alone (appearance mends this frame too, below)
+  with.below_stripe_evidence = false;  // and so does the box's bottom edge
   PerceptionOptions without = with;
   without.deck_band_evidence = false;
   ExpectOptionMendsClutterFrame(181, {2.2126612343786749, -0.0098035881167726213, 6.412258800389349 * kDeg},
@@ -453,6 +455,7 @@ TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
 TEST(RenderedFrames, LoadsAppearanceTellsItFromABlock) {
   PerceptionOptions with;
   with.deck_band_evidence = false;
+  with.below_stripe_evidence = false;
   PerceptionOptions without = with;
   without.appearance_evidence = false;
   ExpectOptionMendsClutterFrame(181, {2.2126612343786749, -0.0098035881167726213, 6.412258800389349 * kDeg},
@@ -469,6 +472,18 @@ TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
   PerceptionOptions without = with;
   without.floor_band_evidence = false;
   ExpectOptionMendsClutterFrame(47, {2.3502351392826752, 0.0075476661589636285, 5.2383340965343539 * kDeg}, with,
+                                without, -1.0);
+}
+
+// At 1.77 m a load box hangs across the laser plane just before the middle block, as
+// wide as it, and is read as the middle block beside the left and right ones. Below the
+// stripe the box ends, over the block's own face: a horizontal edge a block's face never
+// shows. With that evidence the left and right blocks alone are the answer.
+TEST(RenderedFrames, LoadsBottomEdgeBelowTheStripeTellsItFromABlock) {
+  PerceptionOptions with;
+  PerceptionOptions without = with;
+  without.below_stripe_evidence = false;
+  ExpectOptionMendsClutterFrame(197, {1.7693777220702138, 0.11985568159808177, 8.2557870648042737 * kDeg}, with,
                                 without, -1.0);
 }
 

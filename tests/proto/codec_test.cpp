@@ -44,6 +44,7 @@ Observation AnObservation() {
   for (int k = 0; k < 27; ++k) sizes(k / 9, k % 9) = 0.25 * k - 3.0;
   o.hypotheses[1].size_sensitivity = sizes;  // and only the second one has these
   o.hypotheses[1].label = "M-L";
+  o.hypotheses[1].anchor_covariance = Eigen::Vector3d(4e-4, 9e-4, 2.5e-3).asDiagonal();
   o.processing_time_s = 0.012;
   return o;
 }
@@ -116,6 +117,9 @@ TEST(Codec, ObservationRoundTripsExactly) {
   EXPECT_FALSE(r.hypotheses[0].size_sensitivity.has_value());
   ASSERT_TRUE(r.hypotheses[1].size_sensitivity.has_value());
   EXPECT_EQ(*r.hypotheses[1].size_sensitivity, *o.hypotheses[1].size_sensitivity);
+  EXPECT_FALSE(r.hypotheses[0].anchor_covariance.has_value());
+  ASSERT_TRUE(r.hypotheses[1].anchor_covariance.has_value());
+  EXPECT_EQ(*r.hypotheses[1].anchor_covariance, *o.hypotheses[1].anchor_covariance);
   EXPECT_FALSE(r.none_log_likelihood.has_value());  // absent stays absent
   Observation with_none = o;
   with_none.none_log_likelihood = -3.75;
@@ -137,6 +141,15 @@ TEST(Codec, CalibrationSensitivityOfWrongSizeOrNotFiniteIsNamed) {
   v1::Envelope n = Wrap("t", AnObservation());
   n.mutable_observation()->mutable_hypotheses(0)->set_calibration_sensitivity(5, std::nan(""));
   ExpectRejected(n, "observation.hypotheses[0].calibration_sensitivity[5]", "nan");
+}
+
+TEST(Codec, AnchorCovarianceOfWrongSizeOrNotPositiveDefiniteIsNamed) {
+  v1::Envelope e = Wrap("t", AnObservation());
+  e.mutable_observation()->mutable_hypotheses(1)->mutable_anchor_covariance()->RemoveLast();
+  ExpectRejected(e, "observation.hypotheses[1].anchor_covariance", "has 8 entries, expected 9");
+  v1::Envelope n = Wrap("t", AnObservation());
+  n.mutable_observation()->mutable_hypotheses(1)->set_anchor_covariance(4, -1e-4);
+  ExpectRejected(n, "observation.hypotheses[1].anchor_covariance", "positive");
 }
 
 TEST(Codec, SizeSensitivityOfWrongSizeOrNotFiniteIsNamed) {

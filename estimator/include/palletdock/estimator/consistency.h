@@ -207,6 +207,12 @@ struct ConsistencyReport {
   Eigen::Vector3d rms{Eigen::Vector3d::Zero()};  ///< over all steps and trials
   int lost_trials{0};                      ///< trials that ended with the track lost
   int reinitialisations{0};                ///< frames gated out again that restarted the track
+  /// Trials whose top component's NEES at the last stop exceeds chi-square(3)'s 0.999
+  /// quantile (16.27): gross failures (a wrong association held with a small
+  /// covariance), which a mean NEES over a few hundred trials cannot tell from a
+  /// covariance too small everywhere; and the mean NEES at the last stop of the others.
+  int final_outlier_trials{0};
+  double final_nees_mean_without_outliers{0.0};
   /// Mean over steps of StepStatistics::nees_top_true_association (steps with samples).
   double nees_true_association_mean{0.0};
   /// The options.worst largest NEES values over all stops and trials, largest first.

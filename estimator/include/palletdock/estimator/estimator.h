@@ -62,6 +62,12 @@ struct EstimatorOptions {
   /// log_likelihood normalised over the observation's hypotheses (softmax). false:
   /// every hypothesis of an observation is a priori equally likely.
   bool use_hypothesis_likelihood{true};
+  /// Score a hypothesis's pose against a component's prediction with its
+  /// anchor_covariance (the first block's alone) where the observation gives one: its
+  /// log_likelihood scores the other blocks given that one already. false: with its
+  /// covariance (every block counted again, rigidly). The update itself always fuses
+  /// the pose with its covariance.
+  bool anchor_scoring{true};
   /// Probability that an observation's hypotheses are all false (clutter, a reflection
   /// taken for the pallet). When > 0, each component also spawns a "missed" child
   /// (label suffix "|-") that keeps its prediction, weighted by clutter_probability *

@@ -51,6 +51,14 @@ struct PoseHypothesis {
   /// posture do not average it down. Absent when the producer did not compute it (the
   /// estimator then splits `covariance` as the measurement model does).
   std::optional<Eigen::Matrix3d> posture_covariance{};
+  /// The covariance of the pose that the hypothesis's first assigned block gives alone,
+  /// from its segment's line and midpoint as `log_likelihood` holds them: that
+  /// log-likelihood scores the other blocks given this one (their spacing, line and
+  /// direction, with their slack), so a consumer that scores the pose against a
+  /// prediction scores it with this covariance, and `covariance`, which counts every
+  /// block rigidly, is what the pose is fused with. Absent when the producer did not
+  /// compute it (the consumer then scores with `covariance`).
+  std::optional<Eigen::Matrix3d> anchor_covariance{};
 };
 
 /// The block sizes of PoseHypothesis::size_sensitivity: 3 widths, then 6 bevels.

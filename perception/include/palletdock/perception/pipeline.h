@@ -116,6 +116,11 @@ struct PerceptionOptions {
   /// ends' footprint at the segment's depth, in quadrature.
   double width_sigma_m{0.005};
   double width_sigma_px{1.5};
+  /// Each hypothesis carries the covariance of the pose its first assigned block gives
+  /// alone (PoseHypothesis::anchor_covariance), and the ranking scores the pose under
+  /// the prior with it: the log-likelihood already scores the other blocks given that
+  /// one, and the fit's covariance would count them again, rigidly.
+  bool anchor_scoring{true};
   double spacing_sigma_m{0.015};   ///< a segment midpoint's distance to another about theirs
   /// The systematic part of a segment's offset from its neighbour's line (saturation,
   /// calibration), added to the variance of the two lines' summaries.
@@ -164,6 +169,24 @@ struct PerceptionOptions {
   double floor_edge_rate_block{0.95};
   double floor_edge_rate_load{0.4};
   double floor_edge_rate_clutter{0.7};
+  /// Below the stripe: a block's face runs unbroken from the floor to the deck, while a
+  /// load hanging across the laser plane ends a little below it, over whatever stands
+  /// behind (a hidden block's face, a pocket, the floor). Per candidate segment, over the
+  /// middle half of its columns, the rows from below_stripe_clearance_px under the stripe
+  /// down to floor_band_top_m above the floor, resampled to one count per column: the
+  /// mean of G + B per row, and the largest change between the rows one apart on either
+  /// side, halved. A horizontal edge is found when that reaches below_stripe_edge_min
+  /// (DN), read where the band spans at least below_stripe_min_rows rows, and scored as
+  /// log P(found or not | block or load) - log P(. | clutter) with the rates below
+  /// (measured, docs/perception.md): per assigned segment with the block's rate, per
+  /// occluder with the load's.
+  bool below_stripe_evidence{true};
+  int below_stripe_clearance_px{4};
+  int below_stripe_min_rows{4};
+  double below_stripe_edge_min{3.0};
+  double below_edge_rate_block{0.02};
+  double below_edge_rate_load{0.8};
+  double below_edge_rate_clutter{0.7};
   /// Appearance: the front blocks of one pallet are the same wood under the same laser,
   /// so the segments a hypothesis assigns to blocks should look alike, while a load or
   /// other clutter taken for a block need not. Per assigned segment, two features: the
@@ -202,6 +225,9 @@ struct PerceptionDetails {
   std::vector<Segment> segments{};
   std::vector<FrontFitResult> fits{};  ///< parallel to the observation's hypotheses
   std::vector<std::vector<EdgeFeature>> edges{};  ///< the image edges each fit used, parallel to fits
+  /// Per segment, the strongest horizontal edge of the face below the stripe
+  /// (PerceptionOptions::below_stripe_evidence; DN of G + B per row); NaN where not read.
+  std::vector<double> below_stripe_edge{};
 };
 
 class Perception {
