@@ -18,6 +18,7 @@
 #include <fstream>
 #include <functional>
 #include <optional>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -106,7 +107,15 @@ TEST(ServeProcesses, PlannerStopsOnAStaleBeliefAndResumesOnARestartedEstimator) 
   WriteKeyPair(client, (dir / "client").string());
 
   zmq::context_t context(1);
-  const auto tcp = [] { return "tcp://127.0.0.1:" + std::to_string(FreePort()); };
+  // Each endpoint its own port: the kernel may hand out a port just closed again (a CI
+  // run had odometry and beliefs on one port, and the estimator could not bind).
+  std::set<int> taken;
+  const auto tcp = [&taken] {
+    int port = FreePort();
+    for (int tries = 0; taken.count(port) != 0 && tries < 100; ++tries) port = FreePort();
+    if (!taken.insert(port).second) throw std::runtime_error("no distinct free tcp port on 127.0.0.1");
+    return "tcp://127.0.0.1:" + std::to_string(port);
+  };
   const std::string observations = tcp(), beliefs = tcp(), odometry = tcp(), commands = tcp(), heartbeats = tcp();
   const std::string common = "\"scenario\": \"" + std::string(PALLETDOCK_SOURCE_DIR) +
                              "/scenarios/default.json\", \"security\": {\"key\": \"service\", \"admitted\": [\"client.pub\"]},";
