@@ -97,6 +97,12 @@ void PerceptionOptions::Validate(const std::string& name) const {
                           "must be in 1..20 (" + std::to_string(colour_stripe_clearance_px) + ")");
   positive("band_edge_min", band_edge_min);
   positive("below_stripe_edge_min", below_stripe_edge_min);
+  positive("background_step_min", background_step_min);
+  if (background_step_gap_px < 1 || background_step_gap_px > 50)
+    throw ValidationError(name + ".background_step_gap_px",
+                          "must be in 1..50 (" + std::to_string(background_step_gap_px) + ")");
+  if (background_step_rows < 1 || background_step_rows > 50)
+    throw ValidationError(name + ".background_step_rows", "must be in 1..50 (" + std::to_string(background_step_rows) + ")");
   if (below_stripe_clearance_px < 0 || below_stripe_clearance_px > 50)
     throw ValidationError(name + ".below_stripe_clearance_px",
                           "must be in 0..50 (" + std::to_string(below_stripe_clearance_px) + ")");
@@ -687,6 +693,32 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       det.below_stripe_edge[static_cast<std::size_t>(k)] = strongest;
     }
   }
+  // Per candidate segment, the background step across its stripe
+  // (PerceptionOptions::background_step_exclusion).
+  det.background_step.assign(det.segments.size(), kNaN);
+  if (options_.background_step_exclusion) {
+    const int gap = options_.background_step_gap_px, rows = options_.background_step_rows;
+    for (int k : cand) {
+      const Segment& sk = det.segments[k];
+      std::vector<double> steps;
+      for (int i = sk.first; i <= sk.last; ++i) {
+        const StripePeak& pk = det.peaks[static_cast<std::size_t>(i)];
+        const int u = static_cast<int>(std::lround(pk.u_px)), v = static_cast<int>(std::lround(pk.v_px));
+        if (u < 0 || u >= bgr.cols || v - gap - rows + 1 < 0 || v + gap + rows - 1 >= bgr.rows) continue;
+        double above = 0.0, below = 0.0;
+        for (int r = 0; r < rows; ++r) {
+          const auto* a = bgr.ptr<std::uint8_t>(v - gap - r) + 3 * u;
+          const auto* b = bgr.ptr<std::uint8_t>(v + gap + r) + 3 * u;
+          above += a[0] + a[1];
+          below += b[0] + b[1];
+        }
+        steps.push_back(std::abs(above - below) / rows);
+      }
+      if (steps.size() < 3) continue;
+      std::nth_element(steps.begin(), steps.begin() + static_cast<std::ptrdiff_t>(steps.size() / 2), steps.end());
+      det.background_step[static_cast<std::size_t>(k)] = steps[steps.size() / 2];
+    }
+  }
   auto below_evidence = [&](int k, double rate) {
     const double s = det.below_stripe_edge[static_cast<std::size_t>(k)];
     if (!std::isfinite(s)) return 0.0;
@@ -855,11 +887,18 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   // How far a worn block's flat face end can lie inside its nominal one: 2.5 stds of
   // half the width's and the bevel's deviations.
   const double wear_trim_m = 2.5 * pallet_.wear_sigma_m * std::sqrt(1.25);
+  auto stepped = [&](int k) {
+    const double s = det.background_step[static_cast<std::size_t>(k)];
+    return std::isfinite(s) && s >= options_.background_step_min;
+  };
   auto flat_samples = [&](const std::vector<int>& seg_of_block, const Pose2* X) {
     std::vector<StripeSample> out;
+    // A stripe under a background step is left out when another block's is clean.
+    const bool any_clean = std::any_of(seg_of_block.begin(), seg_of_block.end(),
+                                       [&](int k) { return k >= 0 && !stepped(k); });
     for (int j = 0; j < n_blocks; ++j) {
       const int k = seg_of_block[j];
-      if (k < 0) continue;
+      if (k < 0 || (any_clean && stepped(k))) continue;
       const Segment& s = det.segments[k];
       const Block& b = pallet_.front_blocks[j];
       double u_min = -1e9, u_max = 1e9;

@@ -487,6 +487,31 @@ TEST(RenderedFrames, LoadsBottomEdgeBelowTheStripeTellsItFromABlock) {
                                 without, -1.0);
 }
 
+// At 1.37 m a load box hangs over the middle block with its bottom edge just above the
+// stripe: the step in the background pulls the middle block's stripe rows up by 0.47 px
+// along the whole face (clean faces: within 0.03 px), and with the right block's stripe
+// the fit's heading is 12 mrad off against a std of 0.6 mrad. Left out of the fit, that
+// stripe no longer biases the pose, and the covariance (the right block's stripe and both
+// blocks' edges) holds the error.
+TEST(RenderedFrames, StripeUnderABackgroundStepIsLeftOutOfTheFit) {
+  const ClutterFrame c(202, {1.3711973526941261, -0.13300468582633557, 6.3923435587873207 * kDeg});
+  PerceptionOptions without;
+  without.background_step_exclusion = false;
+  double nees[2] = {0.0, 0.0};
+  for (const bool on : {true, false}) {
+    const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise,
+                                on ? PerceptionOptions{} : without);
+    PerceptionDetails d;
+    const Observation o = perception.Process(c.frame.image, c.prior, &d);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    const PoseHypothesis& h = o.hypotheses.front();
+    ASSERT_TRUE(mission::TrueAssociation(h, d, c.frame.truth, /*allow_missed_blocks=*/true)) << h.label;
+    nees[on ? 0 : 1] = Nees(h, c.frame.truth.X_VP);
+  }
+  EXPECT_LT(nees[0], 16.3 * 1.25 * 1.25);
+  EXPECT_GT(nees[1], 100.0);
+}
+
 // The seed's noisy sensor (scenarios/paper.json: 2.6 px row noise, about 4 cm of range
 // per sample) at 1 m: the right block's front face and the inner side face the camera
 // sees stay one run, 0.139 m wide, since against that noise the bend's geometry alone

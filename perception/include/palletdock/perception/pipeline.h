@@ -180,6 +180,18 @@ struct PerceptionOptions {
   /// log P(found or not | block or load) - log P(. | clutter) with the rates below
   /// (measured, docs/perception.md): per assigned segment with the block's rate, per
   /// occluder with the load's.
+  /// A block's stripe under a background step: a load's bottom edge or other surface
+  /// boundary running just above or below the stripe shifts the peaks' rows (up to 2-3
+  /// px at 4 m, where the clean rows are within 0.03 px), by the same amount along the
+  /// whole face, which the rows' noise model does not hold. Per candidate segment, the
+  /// median over its samples of |mean G + B over background_step_rows rows from
+  /// background_step_gap_px above the peak - the same below|; at background_step_min
+  /// (DN) or more a hypothesis's fit leaves that segment's stripe samples out (its
+  /// edges stay) when another block it assigns has a clean stripe.
+  bool background_step_exclusion{true};
+  int background_step_gap_px{4};
+  int background_step_rows{3};
+  double background_step_min{20.0};
   bool below_stripe_evidence{true};
   int below_stripe_clearance_px{4};
   int below_stripe_min_rows{4};
@@ -228,6 +240,9 @@ struct PerceptionDetails {
   /// Per segment, the strongest horizontal edge of the face below the stripe
   /// (PerceptionOptions::below_stripe_evidence; DN of G + B per row); NaN where not read.
   std::vector<double> below_stripe_edge{};
+  /// Per segment, the median |background step| across its stripe (DN of G + B;
+  /// PerceptionOptions::background_step_exclusion); NaN where not read.
+  std::vector<double> background_step{};
 };
 
 class Perception {
