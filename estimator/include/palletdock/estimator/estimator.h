@@ -73,7 +73,10 @@ struct EstimatorOptions {
   /// (label suffix "|-") that keeps its prediction, weighted by clutter_probability *
   /// clutter_density against (1 - clutter_probability) * likelihood for the others.
   double clutter_probability{0.0};
-  double clutter_density{1.0};  ///< density of a false pose measurement, 1/(m^2 rad)
+  /// Density of a false pose measurement, 1/(m^2 rad): where false readings fall (a load
+  /// or an object at the pallet read as a block: about 0.2 m x 0.7 m x 0.2 rad about the
+  /// true pose, docs/estimator.md), not over the whole search region.
+  double clutter_density{30.0};
   /// When an observation reports none_log_likelihood (none of its hypotheses true: no
   /// block seen), the hypotheses' probabilities are normalised together with that
   /// alternative, and each component spawns a "missed" child (label suffix "|-") that
