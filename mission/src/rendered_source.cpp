@@ -55,9 +55,10 @@ bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetail
     const perception::Segment& s = d.segments[static_cast<std::size_t>(k)];
     if (2 * OwnSamples(s, j, d, truth) <= s.Samples()) return false;
   }
-  // Two assigned blocks, or every block in view when fewer than two are (the others
-  // hidden by a load or outside the image): a one-block hypothesis is then the truth.
-  return !allow_missed_blocks || assigned >= std::min(2, visible);
+  // With missed blocks allowed, one assigned block suffices: a hypothesis that takes
+  // one block rightly and leaves the others out claims no more than the missed child
+  // (nothing associated), which is true whatever the frame shows.
+  return !allow_missed_blocks || assigned >= std::min(1, visible);
 }
 
 RenderedObservationSource::RenderedObservationSource(const Scenario& scenario,

@@ -93,6 +93,17 @@ TEST(RenderedConsistency, TrueAssociationRejectsAShiftedAssignment) {
   PoseHypothesis hidden = best;
   hidden.segment_of_block[1] = -1;  // the middle block's face is in view: not hidden
   EXPECT_FALSE(TrueAssociation(hidden, d, f.truth));
+  EXPECT_TRUE(TrueAssociation(hidden, d, f.truth, /*allow_missed_blocks=*/true));
+  // One block taken rightly, the others left out: true once missed blocks are allowed
+  // (it claims no more than the missed child), never complete; one block taken as
+  // another is false either way.
+  PoseHypothesis one = best;
+  one.segment_of_block = {best.segment_of_block[0], -1, -1};
+  EXPECT_TRUE(TrueAssociation(one, d, f.truth, /*allow_missed_blocks=*/true));
+  EXPECT_FALSE(TrueAssociation(one, d, f.truth));
+  PoseHypothesis one_shifted = best;
+  one_shifted.segment_of_block = {-1, best.segment_of_block[0], -1};
+  EXPECT_FALSE(TrueAssociation(one_shifted, d, f.truth, /*allow_missed_blocks=*/true));
 }
 
 }  // namespace

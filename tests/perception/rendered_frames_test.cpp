@@ -39,7 +39,7 @@ struct Rig {
 };
 
 // The hypothesis assigns each block it takes the segment that covers its truth
-// columns (blocks may be left out; at least two taken).
+// columns (blocks may be left out; at least one taken).
 bool AssignmentIsTrue(const PoseHypothesis& h, const PerceptionDetails& d, const sim::FrameTruth& truth) {
   return mission::TrueAssociation(h, d, truth, /*allow_missed_blocks=*/true);
 }

@@ -7,12 +7,12 @@
 ///
 /// The true associations of a frame: the hypotheses in which every block assigned a
 /// segment gets one whose stripe samples lie mostly on that block's face or bevel in
-/// the renderer's column truth, at least two blocks being assigned, or every block in
-/// view when fewer than two are (TrueAssociation with allow_missed_blocks). A block
-/// left unassigned although its face is in view (perception's "M not seen") is not a
-/// wrong association: the pose rests on the blocks it did assign, correctly. Hypotheses
-/// that differ only in a missed bevel are all true. When no hypothesis qualifies, the
-/// frame has no true association.
+/// the renderer's column truth, at least one block being assigned (TrueAssociation
+/// with allow_missed_blocks). A block left unassigned although its face is in view
+/// (perception's "M not seen") is not a wrong association: the pose rests on the
+/// blocks it did assign, correctly, as the estimator's missed child (nothing
+/// associated) rests on none. Hypotheses that differ only in a missed bevel are all
+/// true. When no hypothesis qualifies, the frame has no true association.
 #pragma once
 
 #include <cstdint>
@@ -32,8 +32,8 @@ namespace palletdock::mission {
 /// Whether hypothesis `h` associates the segments of `details` with the front blocks
 /// as the renderer's `truth` says: each assigned segment's samples lie mostly on its
 /// block's face or bevel, and (unless allow_missed_blocks) every block in view is
-/// assigned; with allow_missed_blocks at least two blocks must be assigned, or every
-/// block in view when fewer than two are. A block is in view when both its outer edges
+/// assigned; with allow_missed_blocks at least one block must be assigned when one is
+/// in view. A block is in view when both its outer edges
 /// are inside the image and its face shows the stripe (the laser hits the face and the
 /// camera sees the hit) in at least three columns and in at least half the columns
 /// between its outer edges: a sliver left by the image's side or by a load, or a face
