@@ -59,9 +59,10 @@ int Run(const Options& o) {
       s.name.c_str(), o.scenario.c_str(), o.frames, o.lateral_m, o.yaw_deg, static_cast<unsigned long long>(o.seed),
       o.roi.c_str(), 1e3 * o.jitter_m, o.calibration_error ? "on" : "off", o.scenes);
   std::printf("  std/crlb and reported/std per component; mm for x and y, mrad for theta\n\n");
-  std::printf("%5s %5s | %7s %7s %7s | %6s %6s %7s | %6s %6s %7s | %5s %5s %5s | %5s %5s %5s | %6s %6s %6s %6s | %6s | %6s\n",
+  std::printf("%5s %5s | %7s %7s %7s | %6s %6s %7s | %6s %6s %7s | %5s %5s %5s | %5s %5s %5s | %6s %6s %6s %6s %6s %6s | %6s | %6s\n",
               "range", "valid", "bias x", "bias y", "bias th", "std x", "std y", "std th", "crlb x", "crlb y",
-              "crlb th", "s/c x", "s/c y", "s/c t", "r/s x", "r/s y", "r/s t", "misas", "absent", "wrong", "row px", "ms", "NEES");
+              "crlb th", "s/c x", "s/c y", "s/c t", "r/s x", "r/s y", "r/s t", "misas", "absent", "wrong", "hidden", "none1",
+              "row px", "ms", "NEES");
   nlohmann::json rows = nlohmann::json::array();
   std::vector<double> rs, sx, sy, st;
   for (std::size_t ri = 0; ri < ranges.size(); ++ri) {
@@ -94,6 +95,9 @@ int Run(const Options& o) {
     // Best not true; and then no hypothesis true; best not true even with blocks in view
     // left unassigned allowed (a segment given to the wrong block: the pose moves).
     int misassociated = 0, true_absent = 0, wrong = 0;
+    // Frames with no block in view (loads or the image's sides hide all three), and
+    // frames whose best reading is perception's "none" (no block seen).
+    int hidden = 0, none_first = 0;
     double row2 = 0.0;
     int rown = 0;
     std::vector<double> times;
@@ -126,12 +130,17 @@ int Run(const Options& o) {
       reported += h.covariance.diagonal().cwiseSqrt();
       const Eigen::Vector3d e = errors.back();
       nees += e.dot(h.covariance.ldlt().solve(e));
-      if (!mission::TrueAssociation(h, d, frame.truth)) {
+      bool any_in_view = false;
+      for (int j = 0; j < 3; ++j) any_in_view = any_in_view || mission::FaceInView(j, frame.truth);
+      hidden += !any_in_view;
+      none_first += mission::NoneRanksFirst(obs);
+      if (!mission::BestReadingIsTrue(obs, d, frame.truth)) {
         ++misassociated;
-        bool offered = false;
+        // With no block in view the true reading is "none", which perception offers.
+        bool offered = !any_in_view && obs.none_log_likelihood.has_value();
         for (const PoseHypothesis& g : obs.hypotheses) offered = offered || mission::TrueAssociation(g, d, frame.truth);
         true_absent += !offered;
-        wrong += !mission::TrueAssociation(h, d, frame.truth, true);
+        wrong += !mission::NoneRanksFirst(obs) && !mission::TrueAssociation(h, d, frame.truth, true);
       }
     }
     const int valid = static_cast<int>(errors.size());
@@ -147,14 +156,17 @@ int Run(const Options& o) {
     const double mis_rate = valid > 0 ? static_cast<double>(misassociated) / valid : 0.0;
     const double absent_rate = valid > 0 ? static_cast<double>(true_absent) / valid : 0.0;
     const double wrong_rate = valid > 0 ? static_cast<double>(wrong) / valid : 0.0;
+    const double hidden_rate = valid > 0 ? static_cast<double>(hidden) / valid : 0.0;
+    const double none_first_rate = valid > 0 ? static_cast<double>(none_first) / valid : 0.0;
     const double row_rms = rown > 0 ? std::sqrt(row2 / rown) : 0.0;
     nees /= std::max(1, valid);
     std::printf(
         "%5.2f %5d | %7.3f %7.3f %7.3f | %6.3f %6.3f %7.3f | %6.3f %6.3f %7.3f | %5.2f %5.2f %5.2f | %5.2f %5.2f %5.2f "
-        "| %6.3f %6.3f %6.3f %6.3f | %6.2f | %6.2f\n",
+        "| %6.3f %6.3f %6.3f %6.3f %6.3f %6.3f | %6.2f | %6.2f\n",
         r, valid, 1e3 * bias(0), 1e3 * bias(1), 1e3 * bias(2), 1e3 * sd(0), 1e3 * sd(1), 1e3 * sd(2), 1e3 * crlb_sd(0),
         1e3 * crlb_sd(1), 1e3 * crlb_sd(2), sd(0) / crlb_sd(0), sd(1) / crlb_sd(1), sd(2) / crlb_sd(2),
-        reported(0) / sd(0), reported(1) / sd(1), reported(2) / sd(2), mis_rate, absent_rate, wrong_rate, row_rms,
+        reported(0) / sd(0), reported(1) / sd(1), reported(2) / sd(2), mis_rate, absent_rate, wrong_rate, hidden_rate,
+        none_first_rate, row_rms,
         median_ms, nees);
     rows.push_back({{"range_m", r},
                     {"frames", o.frames},
@@ -167,6 +179,8 @@ int Run(const Options& o) {
                     {"misassociation_rate", mis_rate},
                     {"true_absent_rate", absent_rate},
                     {"wrong_assignment_rate", wrong_rate},
+                    {"no_block_in_view_rate", hidden_rate},
+                    {"none_first_rate", none_first_rate},
                     {"nees_mean", nees},
                     {"row_rms_px", row_rms},
                     {"median_time_s", median_ms * 1e-3}});
@@ -176,8 +190,10 @@ int Run(const Options& o) {
   std::printf("\nexponents of std against range: x %.2f, y %.2f, theta %.2f (seed: r^2, r, r^2.5)\n", ex, ey, et);
   std::printf(
       "(model std = the measurement model's one-frame std incl. its calibration term when on; misas = rate of\n"
-      " frames whose best hypothesis is not the true association; absent = of frames whose none is; wrong = of\n"
-      " frames whose best gives a segment to the wrong block (a block in view left unassigned allowed); row px = rms\n"
+      " frames whose best reading is not the true association (perception's \"none\" when it ranks first, true\n"
+      " when no block is in view); absent = of frames whose none is; wrong = of frames whose best gives a segment\n"
+      " to the wrong block (a block in view left unassigned allowed); hidden = rate of frames with no block in\n"
+      " view; none1 = rate of frames whose best reading is \"none\"; row px = rms\n"
       " stripe-row error of the block-face columns against the truth; ms = median processing time; NEES = mean\n"
       " e^T P^-1 e of the best hypothesis with its reported covariance P, 3 when consistent)\n");
   if (!o.json_out.empty()) {

@@ -18,13 +18,8 @@ int OwnSamples(const perception::Segment& s, int j, const perception::Perception
   }
   return own;
 }
+}  // namespace
 
-// Whether block j's face is in view as a block: both its outer edges inside the image,
-// and its face (flat part) showing the stripe (the laser hits it and the camera sees the
-// hit) in at least half the columns between them. A block cut by the image's side, or
-// hidden but for a sliver by a load or an object in front (of the laser's plane or of
-// the camera's view of it), is not: no reading of the stripe can find its width there, so perception cannot be
-// asked to assign it.
 bool FaceInView(int j, const sim::FrameTruth& truth) {
   int face_columns = 0;
   for (const sim::ColumnTruth& c : truth.columns)
@@ -37,7 +32,6 @@ bool FaceInView(int j, const sim::FrameTruth& truth) {
   }
   return true;
 }
-}  // namespace
 
 bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetails& d, const sim::FrameTruth& truth,
                      bool allow_missed_blocks) {
@@ -59,6 +53,19 @@ bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetail
   // one block rightly and leaves the others out claims no more than the missed child
   // (nothing associated), which is true whatever the frame shows.
   return !allow_missed_blocks || assigned >= std::min(1, visible);
+}
+
+bool BestReadingIsTrue(const Observation& o, const perception::PerceptionDetails& details,
+                       const sim::FrameTruth& truth) {
+  if (!o.HasPose()) return false;
+  bool any_in_view = false;
+  for (int j = 0; j < 3; ++j) any_in_view = any_in_view || FaceInView(j, truth);
+  if (NoneRanksFirst(o)) return !any_in_view;
+  return TrueAssociation(o.hypotheses.front(), details, truth);
+}
+
+bool NoneRanksFirst(const Observation& o) {
+  return o.HasPose() && o.none_log_likelihood && *o.none_log_likelihood > o.hypotheses.front().log_likelihood;
 }
 
 RenderedObservationSource::RenderedObservationSource(const Scenario& scenario,

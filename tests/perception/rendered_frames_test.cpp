@@ -475,6 +475,39 @@ TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
                                 without, -1.0);
 }
 
+// Loads hanging across the laser plane hide all three blocks (scenes 7015 at 3.55 m and
+// 7141 at 1.06 m): every hypothesis takes a load for a block, and perception's "none of
+// them" (no block seen) ranks first. That is the true reading, and the accuracy
+// command's BestReadingIsTrue counts it so; with a block in view it would not be.
+TEST(RenderedFrames, WithEveryBlockHiddenNoBlockSeenIsTheTrueReading) {
+  for (const auto& [k, truth] : {std::pair<int, Pose2>{15, {3.5498651599547935, 0.036810706986756342,
+                                                            0.42544587148187318 * kDeg}},
+                                 std::pair<int, Pose2>{141, {1.0562729093594196, -0.10711478630004916,
+                                                             -7.3025125806332625 * kDeg}}}) {
+    SCOPED_TRACE("scene " + std::to_string(7000 + k));
+    const ClutterFrame c(k, truth);
+    for (int j = 0; j < 3; ++j) EXPECT_FALSE(mission::FaceInView(j, c.frame.truth)) << "block " << j;
+    const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise);
+    PerceptionDetails d;
+    const Observation o = perception.Process(c.frame.image, c.prior, &d);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    for (const PoseHypothesis& h : o.hypotheses) EXPECT_FALSE(mission::TrueAssociation(h, d, c.frame.truth)) << h.label;
+    EXPECT_TRUE(mission::NoneRanksFirst(o)) << o.message;
+    EXPECT_TRUE(mission::BestReadingIsTrue(o, d, c.frame.truth));
+  }
+  // All three blocks in view: "none" does not rank first, and the best reading is the
+  // first hypothesis.
+  const ClutterFrame c(0, {2.5, 0.0, 0.0}, "default");
+  const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise);
+  PerceptionDetails d;
+  const Observation o = perception.Process(c.frame.image, c.prior, &d);
+  ASSERT_TRUE(o.HasPose()) << o.message;
+  for (int j = 0; j < 3; ++j) EXPECT_TRUE(mission::FaceInView(j, c.frame.truth)) << "block " << j;
+  EXPECT_FALSE(mission::NoneRanksFirst(o));
+  EXPECT_EQ(mission::BestReadingIsTrue(o, d, c.frame.truth), mission::TrueAssociation(o.hypotheses.front(), d, c.frame.truth));
+  EXPECT_TRUE(mission::BestReadingIsTrue(o, d, c.frame.truth)) << o.hypotheses.front().label;
+}
+
 // At 1.77 m a load box hangs across the laser plane just before the middle block, as
 // wide as it, and is read as the middle block beside the left and right ones. Below the
 // stripe the box ends, over the block's own face: a horizontal edge a block's face never

@@ -41,6 +41,25 @@ namespace palletdock::mission {
 bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetails& details,
                      const sim::FrameTruth& truth, bool allow_missed_blocks = false);
 
+/// Whether block j (0 right, 1 middle, 2 left) is in view as a block: both its outer
+/// edges inside the image, and its face (flat part) showing the stripe in at least three
+/// columns and in at least half the columns between its outer edges. A block cut by the
+/// image's side, or hidden but for a sliver by a load or an object in front (of the
+/// laser's plane or of the camera's view of it), is not: no reading of the stripe can
+/// find its width there, so perception cannot be asked to assign it.
+bool FaceInView(int j, const sim::FrameTruth& truth);
+
+/// Whether perception's "none of the hypotheses" (Observation::none_log_likelihood:
+/// every candidate clutter, no block seen) is likelier than its first hypothesis.
+bool NoneRanksFirst(const Observation& o);
+
+/// Whether the observation's best reading is the true association: "none" when it
+/// ranks first (NoneRanksFirst), true exactly when no block is in view (loads or the
+/// image's sides hide them all); otherwise the first hypothesis, true when
+/// TrueAssociation (every block in view assigned) holds.
+bool BestReadingIsTrue(const Observation& o, const perception::PerceptionDetails& details,
+                       const sim::FrameTruth& truth);
+
 /// What the rendered source saw over all its frames.
 struct RenderedSourceCounts {
   int frames{0};
