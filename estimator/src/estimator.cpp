@@ -521,7 +521,9 @@ UpdateSummary Estimator::Update(const Observation& o) {
       if (o.hypotheses[j].log_likelihood > o.hypotheses[best].log_likelihood) best = j;
       if (accepted[j]) best_accepted = std::max(best_accepted, o.hypotheses[j].log_likelihood);
     }
-    bool contradicted = o.status == ObservationStatus::kOk && !accepted[best] &&
+    // A frame whose "none of them" is likelier than its best reading (no block seen)
+    // contradicts nothing, as it counts toward no gated streak either.
+    bool contradicted = o.status == ObservationStatus::kOk && !none_likelier && !accepted[best] &&
                         best_accepted < o.hypotheses[best].log_likelihood - options_.contradiction_nats;
     // ... and within the gate of the track with its std multiplied by
     // contradiction_prior_inflation: a reading a block spacing away is no contradiction.

@@ -381,6 +381,11 @@ void PeakOptions::Validate(const std::string& name) const {
     throw ValidationError(name + ".min_amplitude", "must be >= 0 (" + std::to_string(min_amplitude) + ")");
   if (ridge_gap_px < 2 || ridge_gap_px > 12)
     throw ValidationError(name + ".ridge_gap_px", "must be in 2..12 (" + std::to_string(ridge_gap_px) + ")");
+  if (!std::isfinite(two_surface_min) || two_surface_min < 0.0)
+    throw ValidationError(name + ".two_surface_min", "must be >= 0 (" + std::to_string(two_surface_min) + ")");
+  if (!std::isfinite(two_surface_filtered_min) || two_surface_filtered_min < 0.0)
+    throw ValidationError(name + ".two_surface_filtered_min",
+                          "must be >= 0 (" + std::to_string(two_surface_filtered_min) + ")");
 }
 
 std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, const std::vector<StripeLine>& lines,
@@ -401,12 +406,34 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
     float ridge{0.0f};
     bool saturated{false};
     float prof[kMaxSize];
+    float gb[kMaxSize];  // green + blue: the scene without the laser
     std::uint8_t red[kMaxSize];
   };
+  const float two_surface = static_cast<float>(options.two_surface_min);
+  // Two background levels a and b (filtered) with green + blue gb_a and gb_b are two
+  // surfaces when their green + blue differ by two_surface_min, their filtered levels by
+  // two_surface_filtered_min, and the filtered less than twice as much as the green +
+  // blue the same way round: a redder surface beside a less red one (opposite ways), or
+  // a lit face beside a darker one (both down, the filtered about half as much for
+  // wood). More or less laser light (its speckle, a wide stripe's tails, its cross-talk
+  // into green and blue) moves the filtered level about 20 times as much as the green +
+  // blue.
+  const float two_surface_filtered = static_cast<float>(options.two_surface_filtered_min);
+  auto two_surfaces = [two_surface, two_surface_filtered](float a, float gb_a, float b, float gb_b) {
+    const float dgb = gb_a - gb_b;
+    return two_surface > 0.0f && std::abs(dgb) >= two_surface && std::abs(a - b) >= two_surface_filtered &&
+           (a - b) / dgb < 2.0f;
+  };
+  // Of two background levels about pixel i: the level of the surface pixel i belongs to
+  // (the nearer green + blue) when they are two surfaces, else the larger.
+  auto level = [two_surfaces](const Column& col, int i, float a, float gb_a, float b, float gb_b) {
+    if (two_surfaces(a, gb_a, b, gb_b)) return std::abs(col.gb[i] - gb_a) < std::abs(col.gb[i] - gb_b) ? a : b;
+    return std::max(a, b);
+  };
   // The ridge height of profile pixel i (one side where the other leaves the profile).
-  auto ridge = [gap](const Column& col, int i) {
+  auto ridge = [gap, &level](const Column& col, int i) {
     const bool up = i - gap >= 0, down = i + gap < col.n;
-    const float side = up && down ? std::max(col.prof[i - gap], col.prof[i + gap])
+    const float side = up && down ? level(col, i, col.prof[i - gap], col.gb[i - gap], col.prof[i + gap], col.gb[i + gap])
                                   : (up ? col.prof[i - gap] : (down ? col.prof[i + gap] : 0.0f));
     return col.prof[i] - side;
   };
@@ -430,6 +457,7 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
       for (int v = a; v <= b; ++v) {
         const std::uint8_t* p = bgr.ptr<std::uint8_t>(v) + 3 * u;
         c.prof[v - a] = k * p[2] - p[0] - p[1];
+        c.gb[v - a] = static_cast<float>(p[0] + p[1]);
         c.red[v - a] = p[2];
       }
       c.i0 = lo - a;
@@ -468,8 +496,37 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
   // widened by the plateau's half length, so that it stays symmetric about the stripe (a
   // window hanging off one end biases the row by up to half the plateau, by an amount
   // that changes with the brightness along a face).
-  auto wide_offset = [](const Column& col, int w) {
-    if (!col.saturated) return WideCentreOfGravity(col.prof, col.n, col.i0, w);
+  auto wide_offset = [&](const Column& col, int w) {
+    if (!col.saturated) {
+      // Two surfaces about the stripe: each pixel's excess over its own surface's level
+      // (the mean of the two pixels just outside the window on that side), the window
+      // split where the green + blue changes from the one side's to the other's (the
+      // split that fits it best; pixel by pixel the laser's speckled cross-talk into
+      // green and blue would flip a wide stripe's pixels from one level to the other).
+      const int ia = col.i0 - w - 1, ib = col.i0 + w + 1;
+      if (ia - 1 >= 0 && ib + 1 < col.n) {
+        const float a = 0.5f * (col.prof[ia] + col.prof[ia - 1]), gb_a = 0.5f * (col.gb[ia] + col.gb[ia - 1]);
+        const float b = 0.5f * (col.prof[ib] + col.prof[ib + 1]), gb_b = 0.5f * (col.gb[ib] + col.gb[ib + 1]);
+        if (two_surfaces(a, gb_a, b, gb_b)) {
+          // Pixels ia+1..k-1 on side a, k..ib-1 on side b; k minimising the misfit.
+          int split = ia + 1;
+          double cost = 0.0, best = 0.0;
+          for (int i = ia + 1; i < ib; ++i) cost += std::abs(col.gb[i] - gb_b);
+          best = cost;
+          for (int k = ia + 2; k <= ib; ++k) {
+            cost += std::abs(col.gb[k - 1] - gb_a) - std::abs(col.gb[k - 1] - gb_b);
+            if (cost < best) best = cost, split = k;
+          }
+          double sw = 0.0, swx = 0.0;
+          for (int i = col.i0 - w; i <= col.i0 + w; ++i) {
+            const double e = std::max(0.0f, col.prof[i] - (i < split ? a : b));
+            sw += e, swx += e * (i - col.i0);
+          }
+          return sw > 0.0 ? swx / sw : std::numeric_limits<double>::quiet_NaN();
+        }
+      }
+      return WideCentreOfGravity(col.prof, col.n, col.i0, w);
+    }
     int l = col.i0, r = col.i0;
     while (l > 0 && col.red[l - 1] == 255) --l;
     while (r < col.n - 1 && col.red[r + 1] == 255) ++r;

@@ -39,15 +39,21 @@ TEST(Mission, OptimisedPolicyDocksTheDemoTrial) {
 TEST(Mission, ClutterTrialWhoseFirstLookSeesOnlyLoadsDoesNotDockABlockOff) {
   // Clutter study trial 13 (seed 14): at 3.9 m the first frame's hypotheses are loads
   // and block faces cut by them, the best one putting the pallet 0.34 m to the side.
-  // Taken as the belief, it docked 0.32 m off. Perception's "no block seen" reading is
-  // likelier than the best-ranked of them, and the estimator's missed child keeps the
-  // prior; no later frame shows a block either, so the mission gives up instead of
-  // docking.
+  // Taken as the belief, it docked 0.32 m off. Perception's "no block seen" reading was
+  // likelier than the best-ranked of them, and the estimator's missed child kept the
+  // prior. Since the peaks read the right block's stripe under a load's bottom edge
+  // (PeakOptions::two_surface_min), the first belief rests on that block alone, near
+  // the truth. Later frames take a load for a block at 1.4 m; the mission backs up
+  // instead of docking off.
   const Scenario sc = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
   const MissionResult r = RunMission(sc, 14, MissionOptions{});
   ASSERT_FALSE(r.steps.empty());
   const GaussianMixture& first = r.steps.front().belief.mixture;
-  EXPECT_EQ(first.components[first.MostLikely()].label, "prior|-");
+  const Gaussian3& top = first.components[first.MostLikely()].gaussian;
+  Eigen::Vector3d e = top.mean - r.steps.front().true_X_VP.Vector();
+  e.z() = WrapAngle(e.z());
+  // Not a block off: within 4 sigma of the truth on every axis (not the 0.34 m shift).
+  for (int i = 0; i < 3; ++i) EXPECT_LT(std::abs(e(i)), 4.0 * std::sqrt(top.covariance(i, i))) << "axis " << i;
   EXPECT_NE(r.outcome, Outcome::kLateral) << r.message;
   EXPECT_NE(r.outcome, Outcome::kHeading) << r.message;
   EXPECT_NE(r.outcome, Outcome::kDepth) << r.message;

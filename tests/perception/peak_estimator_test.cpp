@@ -15,6 +15,24 @@
 namespace palletdock::perception {
 namespace {
 
+// A Gaussian of unit peak and std sigma (px) centred at `centre`, averaged over pixel i
+// (the pixel's area average, as the renderer integrates it).
+double PixelGaussian(int i, double centre, double sigma) {
+  const double a = (i - 0.5 - centre) / (std::sqrt(2.0) * sigma), b = (i + 0.5 - centre) / (std::sqrt(2.0) * sigma);
+  return sigma * std::sqrt(3.14159265358979323846 / 2.0) * (std::erf(b) - std::erf(a));
+}
+
+// The stripe line through row `row0` at column 0 with slope dv/du.
+StripeLine LineThrough(double row0, double slope) {
+  StripeLine line;
+  line.found = true;
+  line.angle_rad = std::atan(slope);
+  line.u0_px = 0.0;
+  line.v0_px = 0.0;
+  line.rho_px = row0 * std::cos(line.angle_rad);
+  return line;
+}
+
 struct Error {
   double bias{0.0}, rms{0.0};
   int failed{0};
@@ -34,8 +52,7 @@ Error Measure(PeakEstimator e, double amplitude, double noise_dn, int n, std::ui
     float f[17];
     for (int i = 0; i < 17; ++i) {
       // Pixel-integrated Gaussian (the pixel's area average).
-      const double a = (i - 0.5 - c) / (std::sqrt(2.0) * sigma), b = (i + 0.5 - c) / (std::sqrt(2.0) * sigma);
-      const double value = amplitude * sigma * std::sqrt(3.14159265358979323846 / 2.0) * (std::erf(b) - std::erf(a));
+      const double value = amplitude * PixelGaussian(i, c, sigma);
       f[i] = static_cast<float>(std::clamp(std::round(value + noise(rng)), 0.0, 255.0));
     }
     int i0 = 2;
@@ -110,18 +127,12 @@ TEST(PeakEstimator, SaturatedPlateauKeepsItsCentre) {
     truth[u] = 38.0 + 0.013 * u;                // 3.1 px of drift over the image
     const double amplitude = 600.0 + 6.0 * u;   // plateaus of about 3 to 5 clipped rows
     for (int v = 0; v < rows; ++v) {
-      const double a = (v - 0.5 - truth[u]) / (std::sqrt(2.0) * sigma), b = (v + 0.5 - truth[u]) / (std::sqrt(2.0) * sigma);
-      const double value = amplitude * sigma * std::sqrt(3.14159265358979323846 / 2.0) * (std::erf(b) - std::erf(a));
+      const double value = amplitude * PixelGaussian(v, truth[u], sigma);
       bgr.at<cv::Vec3b>(v, u)[2] = static_cast<std::uint8_t>(std::clamp(std::round(20.0 + value), 0.0, 255.0));
     }
   }
   Roi roi{0, cols - 1, 10, rows - 11};
-  StripeLine line;
-  line.found = true;
-  line.angle_rad = std::atan(0.013);
-  line.u0_px = 0.0;
-  line.v0_px = 0.0;
-  line.rho_px = 38.0 * std::cos(line.angle_rad);
+  const StripeLine line = LineThrough(38.0, 0.013);
   ASSERT_NEAR(line.RowAt(100.0), truth[100], 1e-6);
   const std::vector<StripePeak> peaks = FindStripePeaks(bgr, roi, {line}, PeakOptions{});
   ASSERT_GT(peaks.size(), static_cast<std::size_t>(cols * 9 / 10));
@@ -134,6 +145,55 @@ TEST(PeakEstimator, SaturatedPlateauKeepsItsCentre) {
   EXPECT_EQ(saturated, static_cast<int>(peaks.size()));
   // Noise-free and symmetric: only the window's pixel quantisation remains.
   EXPECT_LT(worst, 0.1);
+}
+
+// A red load's face (orange: bright under k R - G - B) ends 1.5 px above a block's
+// stripe, which lies on grey-brown wood (as under a load's bottom edge hanging just over
+// the laser plane, scene 7045). With one background level for both surfaces the ridge
+// and the centre of gravity are pulled toward the load; with the level of the surface
+// each pixel belongs to (by its green + blue), the row is the stripe's.
+TEST(PeakEstimator, StripeJustUnderARedSurfaceKeepsItsRow) {
+  const int rows = 80, cols = 200;
+  const cv::Vec3b load(52, 94, 167), wood(89, 111, 149);  // B, G, R as rendered
+  cv::Mat bgr(rows, cols, CV_8UC3);
+  const double sigma = 1.2, amplitude = 70.0;
+  std::vector<double> truth(cols);
+  for (int u = 0; u < cols; ++u) {
+    truth[u] = 41.0 + 0.004 * u;  // 0.8 px of drift: the rows' pixel phase varies
+    const double edge = truth[u] - 1.5;  // the load's bottom edge, 1.5 px above the stripe
+    for (int v = 0; v < rows; ++v) {
+      // Unit area times amplitude: about 23 DN of red at the peak.
+      const double laser = amplitude * PixelGaussian(v, truth[u], sigma) / (sigma * std::sqrt(2.0 * 3.14159265358979323846));
+      // The pixel's share of each surface (the edge inside a pixel mixes them).
+      const double w_load = std::clamp(edge - (v - 0.5), 0.0, 1.0);
+      cv::Vec3b& px = bgr.at<cv::Vec3b>(v, u);
+      for (int ch = 0; ch < 3; ++ch) {
+        const double base = w_load * load[ch] + (1.0 - w_load) * wood[ch];
+        px[ch] = static_cast<std::uint8_t>(std::clamp(std::round(base + (ch == 2 ? laser : 0.0)), 0.0, 255.0));
+      }
+    }
+  }
+  Roi roi{0, cols - 1, 10, rows - 11};
+  const StripeLine line = LineThrough(41.0, 0.004);
+  // The columns found and their mean row error.
+  auto measure = [&](const PeakOptions& o) {
+    const std::vector<StripePeak> peaks = FindStripePeaks(bgr, roi, {line}, o);
+    double sum = 0.0;
+    for (const StripePeak& p : peaks) sum += p.v_px - truth[static_cast<int>(p.u_px)];
+    return std::pair<int, double>(static_cast<int>(peaks.size()), peaks.empty() ? 0.0 : sum / peaks.size());
+  };
+  PeakOptions one_level;
+  one_level.two_surface_min = 0.0;
+  const auto [n_with, with] = measure(PeakOptions{});
+  const auto [n_without, without] = measure(one_level);
+  std::printf("two surfaces: %d columns, mean row error %.3f px; one level: %d columns, %.3f px\n", n_with, with,
+              n_without, without);
+  EXPECT_GT(n_with, cols * 9 / 10);
+  EXPECT_LT(std::abs(with), 0.15);
+  // One level: the ridge over wood is the stripe less the load's level, under the
+  // amplitude floor in most columns, and the rest are pulled toward the load (above).
+  EXPECT_LT(n_without, cols / 2);
+  EXPECT_LT(without, -0.5);
 }
 
 }  // namespace

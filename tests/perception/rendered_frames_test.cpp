@@ -443,6 +443,12 @@ TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
   PerceptionOptions with;
   with.appearance_evidence = false;  // the deck's board alone (appearance mends this frame too, below)
   with.below_stripe_evidence = false;  // and so does the box's bottom edge
+  // The peaks with one background level. With two (PeakOptions::two_surface_min) the
+  // box's own stripe, under its bottom edge, reads at its true depth, close to the
+  // hidden right block's place, and the box is taken for that block with the board's
+  // evidence, the appearance evidence (below) or both: this frame is one of the four of
+  // the 300-frame harness the two-surface peaks broke (docs/perception.md step 4).
+  with.peaks.two_surface_min = 0.0;
   PerceptionOptions without = with;
   without.deck_band_evidence = false;
   ExpectOptionMendsClutterFrame(181, {2.2126612343786749, -0.0098035881167726213, 6.412258800389349 * kDeg},
@@ -456,6 +462,7 @@ TEST(RenderedFrames, LoadsAppearanceTellsItFromABlock) {
   PerceptionOptions with;
   with.deck_band_evidence = false;
   with.below_stripe_evidence = false;
+  with.peaks.two_surface_min = 0.0;  // as above
   PerceptionOptions without = with;
   without.appearance_evidence = false;
   ExpectOptionMendsClutterFrame(181, {2.2126612343786749, -0.0098035881167726213, 6.412258800389349 * kDeg},
@@ -469,6 +476,7 @@ TEST(RenderedFrames, LoadsAppearanceTellsItFromABlock) {
 TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
   PerceptionOptions with;
   with.appearance_evidence = false;  // the floor band alone
+  with.peaks.two_surface_min = 0.0;   // the two-surface peaks mend this frame too
   PerceptionOptions without = with;
   without.floor_band_evidence = false;
   ExpectOptionMendsClutterFrame(47, {2.3502351392826752, 0.0075476661589636285, 5.2383340965343539 * kDeg}, with,
@@ -514,6 +522,7 @@ TEST(RenderedFrames, WithEveryBlockHiddenNoBlockSeenIsTheTrueReading) {
 // shows. With that evidence the left and right blocks alone are the answer.
 TEST(RenderedFrames, LoadsBottomEdgeBelowTheStripeTellsItFromABlock) {
   PerceptionOptions with;
+  with.peaks.two_surface_min = 0.0;  // the two-surface peaks mend this frame too
   PerceptionOptions without = with;
   without.below_stripe_evidence = false;
   ExpectOptionMendsClutterFrame(197, {1.7693777220702138, 0.11985568159808177, 8.2557870648042737 * kDeg}, with,

@@ -106,7 +106,9 @@ struct EstimatorOptions {
   double reinitialise_prior_inflation{10.0};
   /// An observation contradicts the track when its likeliest hypothesis (by
   /// log_likelihood) is gated out by every component while every hypothesis a component
-  /// accepts is more than contradiction_nats less likely. After this many such
+  /// accepts is more than contradiction_nats less likely, and the observation's "none
+  /// of them" (none_log_likelihood, when used) is not likelier than that hypothesis: a
+  /// frame that sees no block contradicts nothing. After this many such
   /// observations in a row, taken at two postures at least, the track, not perception,
   /// is taken to be wrong: it restarts from the observation as after gated frames, each
   /// hypothesis weighed by its density under the track with the std multiplied by

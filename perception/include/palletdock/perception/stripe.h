@@ -154,6 +154,18 @@ struct PeakOptions {
   /// The wide centre of gravity's window chosen per frame among 1, 1.5, 2 and 2.5 times
   /// the stripe's width, by the rows' scatter about local lines (FindStripePeaks).
   bool choose_window{true};
+  /// Two surfaces about the stripe: where the green + blue (the scene without the
+  /// laser) of the background above the stripe and below it differ by two_surface_min
+  /// (DN; 0: off) and the filtered levels by two_surface_filtered_min, not as more or
+  /// less laser light would change them (the filtered under twice the green + blue's
+  /// change the same way round), as under a load's bottom edge running along the stripe:
+  /// a pixel's ridge height takes the level of the neighbour whose green + blue it
+  /// shares, and the centre of gravity's baseline is split where the green + blue
+  /// changes, instead of one level for both. A red load's face over a block's stripe
+  /// otherwise loses the stripe or pulls its peaks 1-3 px toward the load (0.1-0.3 m of
+  /// range at 4 m). Columns with one surface about the stripe are read as without it.
+  double two_surface_min{20.0};
+  double two_surface_filtered_min{60.0};
   void Validate(const std::string& name = "peaks") const;
 };
 
