@@ -97,6 +97,9 @@ void PerceptionOptions::Validate(const std::string& name) const {
                           "must be in 1..20 (" + std::to_string(colour_stripe_clearance_px) + ")");
   positive("band_edge_min", band_edge_min);
   positive("below_stripe_edge_min", below_stripe_edge_min);
+  if (!(below_stripe_window_fraction >= 0.0 && below_stripe_window_fraction <= 1.0))
+    throw ValidationError(name + ".below_stripe_window_fraction",
+                          "must be in [0, 1] (" + FormatNumber(below_stripe_window_fraction) + ")");
   positive("background_step_min", background_step_min);
   if (background_step_gap_px < 1 || background_step_gap_px > 50)
     throw ValidationError(name + ".background_step_gap_px",
@@ -642,7 +645,15 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   // Per candidate segment, the strongest horizontal edge of its face below the stripe
   // (PerceptionOptions::below_stripe_evidence).
   det.below_stripe_edge.assign(det.segments.size(), kNaN);
+  det.surface_ends_below.assign(det.segments.size(), kNaN);
   if (options_.below_stripe_evidence) {
+    for (int k : cand) {
+      const Segment& sk = det.segments[k];
+      const int trim = sk.Samples() >= 8 ? sk.Samples() / 4 : 0;
+      int ends = 0, n = 0;
+      for (int i = sk.first + trim; i <= sk.last - trim; ++i, ++n) ends += det.peaks[static_cast<std::size_t>(i)].surface_edge > 0;
+      if (n > 0) det.surface_ends_below[static_cast<std::size_t>(k)] = static_cast<double>(ends) / n;
+    }
     const double h_bottom = options_.floor_band_top_m - cp.laser_height_m;
     auto intensity = [&](int u, double v) {  // G + B, linear between rows
       const int r = static_cast<int>(std::floor(v));
@@ -721,9 +732,13 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   }
   auto below_evidence = [&](int k, double rate) {
     const double s = det.below_stripe_edge[static_cast<std::size_t>(k)];
-    if (!std::isfinite(s)) return 0.0;
+    const double f = det.surface_ends_below[static_cast<std::size_t>(k)];
+    const bool in_window = options_.below_stripe_window_fraction > 0.0 && std::isfinite(f) &&
+                           f >= options_.below_stripe_window_fraction;
+    if (!std::isfinite(s) && !in_window) return 0.0;
     const double rc = options_.below_edge_rate_clutter;
-    return s >= options_.below_stripe_edge_min ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
+    const bool found = in_window || s >= options_.below_stripe_edge_min;
+    return found ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
   };
   for (int k : cand) load_band_evidence[static_cast<std::size_t>(k)] += below_evidence(k, options_.below_edge_rate_load);
   // The appearance evidence of a hypothesis's assigned segments: per feature, the

@@ -496,34 +496,44 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
   // widened by the plateau's half length, so that it stays symmetric about the stripe (a
   // window hanging off one end biases the row by up to half the plateau, by an amount
   // that changes with the brightness along a face).
+  // Two surfaces about the stripe in the centre of gravity's window +-w: the levels
+  // (filtered) of the two sides, each the mean of the two pixels just outside the
+  // window, and the split where the green + blue changes from the one side's to the
+  // other's (pixels before `split` on side a), the split that fits it best; pixel by
+  // pixel the laser's speckled cross-talk into green and blue would flip a wide stripe's
+  // pixels from one level to the other. split -1: one surface.
+  struct TwoSurfaceSplit {
+    int split{-1};
+    float a{0.0f}, b{0.0f};
+  };
+  auto two_surface_split = [&](const Column& col, int w) {
+    TwoSurfaceSplit t;
+    const int ia = col.i0 - w - 1, ib = col.i0 + w + 1;
+    if (ia - 1 < 0 || ib + 1 >= col.n) return t;
+    const float a = 0.5f * (col.prof[ia] + col.prof[ia - 1]), gb_a = 0.5f * (col.gb[ia] + col.gb[ia - 1]);
+    const float b = 0.5f * (col.prof[ib] + col.prof[ib + 1]), gb_b = 0.5f * (col.gb[ib] + col.gb[ib + 1]);
+    if (!two_surfaces(a, gb_a, b, gb_b)) return t;
+    int split = ia + 1;
+    double cost = 0.0;
+    for (int i = ia + 1; i < ib; ++i) cost += std::abs(col.gb[i] - gb_b);
+    double best = cost;
+    for (int k = ia + 2; k <= ib; ++k) {
+      cost += std::abs(col.gb[k - 1] - gb_a) - std::abs(col.gb[k - 1] - gb_b);
+      if (cost < best) best = cost, split = k;
+    }
+    t.split = split, t.a = a, t.b = b;
+    return t;
+  };
   auto wide_offset = [&](const Column& col, int w) {
     if (!col.saturated) {
-      // Two surfaces about the stripe: each pixel's excess over its own surface's level
-      // (the mean of the two pixels just outside the window on that side), the window
-      // split where the green + blue changes from the one side's to the other's (the
-      // split that fits it best; pixel by pixel the laser's speckled cross-talk into
-      // green and blue would flip a wide stripe's pixels from one level to the other).
-      const int ia = col.i0 - w - 1, ib = col.i0 + w + 1;
-      if (ia - 1 >= 0 && ib + 1 < col.n) {
-        const float a = 0.5f * (col.prof[ia] + col.prof[ia - 1]), gb_a = 0.5f * (col.gb[ia] + col.gb[ia - 1]);
-        const float b = 0.5f * (col.prof[ib] + col.prof[ib + 1]), gb_b = 0.5f * (col.gb[ib] + col.gb[ib + 1]);
-        if (two_surfaces(a, gb_a, b, gb_b)) {
-          // Pixels ia+1..k-1 on side a, k..ib-1 on side b; k minimising the misfit.
-          int split = ia + 1;
-          double cost = 0.0, best = 0.0;
-          for (int i = ia + 1; i < ib; ++i) cost += std::abs(col.gb[i] - gb_b);
-          best = cost;
-          for (int k = ia + 2; k <= ib; ++k) {
-            cost += std::abs(col.gb[k - 1] - gb_a) - std::abs(col.gb[k - 1] - gb_b);
-            if (cost < best) best = cost, split = k;
-          }
-          double sw = 0.0, swx = 0.0;
-          for (int i = col.i0 - w; i <= col.i0 + w; ++i) {
-            const double e = std::max(0.0f, col.prof[i] - (i < split ? a : b));
-            sw += e, swx += e * (i - col.i0);
-          }
-          return sw > 0.0 ? swx / sw : std::numeric_limits<double>::quiet_NaN();
+      const TwoSurfaceSplit t = two_surface_split(col, w);
+      if (t.split >= 0) {
+        double sw = 0.0, swx = 0.0;
+        for (int i = col.i0 - w; i <= col.i0 + w; ++i) {
+          const double e = std::max(0.0f, col.prof[i] - (i < t.split ? t.a : t.b));
+          sw += e, swx += e * (i - col.i0);
         }
+        return sw > 0.0 ? swx / sw : std::numeric_limits<double>::quiet_NaN();
       }
       return WideCentreOfGravity(col.prof, col.n, col.i0, w);
     }
@@ -600,7 +610,13 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
       off = PeakOffset(col.prof, col.n, col.i0, options.estimator);
     }
     if (!std::isfinite(off)) continue;
-    peaks.push_back({static_cast<double>(col.u), col.a + col.i0 + off, col.prof[col.i0], col.saturated});
+    StripePeak pk{static_cast<double>(col.u), col.a + col.i0 + off, col.prof[col.i0], col.saturated};
+    if (!col.saturated) {
+      const TwoSurfaceSplit t = two_surface_split(col, cog_w);
+      // Pixel centre i0 + off lies before the split (the upper side) or not.
+      if (t.split >= 0) pk.surface_edge = col.i0 + off + 0.5 < t.split ? +1 : -1;
+    }
+    peaks.push_back(pk);
   }
   // Drop the columns whose peak is weak against the stripe's typical one (noise where
   // the laser hits nothing).

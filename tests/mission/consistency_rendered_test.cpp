@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <random>
 
 #include "palletdock/estimator/consistency.h"
 #include "palletdock/mission/rendered_source.h"
@@ -104,6 +105,53 @@ TEST(RenderedConsistency, TrueAssociationRejectsAShiftedAssignment) {
   PoseHypothesis one_shifted = best;
   one_shifted.segment_of_block = {-1, best.segment_of_block[0], -1};
   EXPECT_FALSE(TrueAssociation(one_shifted, d, f.truth, /*allow_missed_blocks=*/true));
+}
+
+// Clutter consistency trial seed 19, its first frame (3.9 m, the prior's region of
+// interest): the right block is in view, a load box hangs before the hidden middle
+// block, its bottom edge just under its own stripe, nearer than the below-stripe band
+// reads. With its stripe read at its true depth (the two-surface peaks) the box passed
+// for the middle block beside the right one. The stripe's surface ending inside the
+// centre of gravity's window (StripePeak::surface_edge) is that edge: with it the right
+// block alone ranks first.
+TEST(RenderedConsistency, LoadsBottomEdgeJustUnderItsStripeTellsItFromABlock) {
+  const Scenario sc = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
+  // The draws of RunConsistency's trial: the scene and camera (BeginTrial), the truth
+  // (uniform over the prior's box), the vehicle (SimVehicleMotionSource), the frame.
+  std::mt19937_64 rng(19);
+  const std::uint64_t scene_seed = rng(), camera_seed = rng();
+  const Gaussian3 prior = sc.initial.Prior();
+  Eigen::Vector3d truth = prior.mean;
+  std::uniform_real_distribution<double> u11(-1.0, 1.0);
+  for (int i = 0; i < 3; ++i) truth(i) += sc.initial.half_range(i) * u11(rng);
+  rng();  // the vehicle's seed
+  const std::uint64_t frame_seed = rng();
+  const sim::Scene scene(sc, scene_seed);
+  const sim::Renderer renderer(scene, sim::DrawTrueCamera(sc.camera, sc.sensor_noise, camera_seed), sc.render);
+  const sim::RenderedFrame f = renderer.Render(Pose2::FromVector(truth), frame_seed);
+  ASSERT_NEAR(truth.x(), 3.895, 1e-3);
+  ASSERT_FALSE(FaceInView(1, f.truth));  // the middle block is hidden
+  ASSERT_TRUE(FaceInView(0, f.truth));   // the right one is in view
+  perception::PerceptionOptions without;
+  without.below_stripe_window_fraction = 0.0;
+  for (const bool on : {true, false}) {
+    SCOPED_TRACE(on ? "with the window's edge" : "without it");
+    const perception::Perception perception(sc.camera, sc.pallet, sc.sensor_noise,
+                                            on ? perception::PerceptionOptions{} : without);
+    perception::PerceptionDetails d;
+    const Observation o = perception.Process(f.image, prior, &d);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    const PoseHypothesis& h = o.hypotheses.front();
+    EXPECT_EQ(TrueAssociation(h, d, f.truth, /*allow_missed_blocks=*/true), on) << h.label;
+    if (!on) {
+      // The box read as the middle block: its segment's samples on a surface that ends
+      // just below the stripe.
+      const int k = h.segment_of_block[1];
+      ASSERT_GE(k, 0) << h.label;
+      EXPECT_GE(d.surface_ends_below[static_cast<std::size_t>(k)], 0.25);
+      EXPECT_EQ(d.surface_ends_below[static_cast<std::size_t>(h.segment_of_block[0])], 0.0);
+    }
+  }
 }
 
 }  // namespace

@@ -179,7 +179,12 @@ struct PerceptionOptions {
   /// (DN), read where the band spans at least below_stripe_min_rows rows, and scored as
   /// log P(found or not | block or load) - log P(. | clutter) with the rates below
   /// (measured, docs/perception.md): per assigned segment with the block's rate, per
-  /// occluder with the load's.
+  /// occluder with the load's. An edge nearer the stripe than the clearance is found
+  /// too when at least below_stripe_window_fraction (0: never) of the middle half's
+  /// samples lie on a surface that ends below the stripe within the centre of gravity's
+  /// window (StripePeak::surface_edge +1, PeakOptions::two_surface_min): a load whose
+  /// bottom edge runs just under its own stripe, which at 3-4 m is most of the loads the
+  /// band below misses.
   /// A block's stripe under a background step: a load's bottom edge or other surface
   /// boundary running just above or below the stripe shifts the peaks' rows (up to 2-3
   /// px at 4 m, where the clean rows are within 0.03 px), by the same amount along the
@@ -199,6 +204,7 @@ struct PerceptionOptions {
   double below_edge_rate_block{0.02};
   double below_edge_rate_load{0.8};
   double below_edge_rate_clutter{0.7};
+  double below_stripe_window_fraction{0.25};
   /// Appearance: the front blocks of one pallet are the same wood under the same laser,
   /// so the segments a hypothesis assigns to blocks should look alike, while a load or
   /// other clutter taken for a block need not. Per assigned segment, two features: the
@@ -240,6 +246,9 @@ struct PerceptionDetails {
   /// Per segment, the strongest horizontal edge of the face below the stripe
   /// (PerceptionOptions::below_stripe_evidence; DN of G + B per row); NaN where not read.
   std::vector<double> below_stripe_edge{};
+  /// Per segment, the fraction of its middle half's samples on a surface that ends just
+  /// below the stripe (StripePeak::surface_edge +1); NaN where not read.
+  std::vector<double> surface_ends_below{};
   /// Per segment, the median |background step| across its stripe (DN of G + B;
   /// PerceptionOptions::background_step_exclusion); NaN where not read.
   std::vector<double> background_step{};

@@ -138,6 +138,12 @@ struct StripePeak {
   double v_px{0.0};
   float amplitude{0.0f};  ///< the filtered value at the peak pixel (chosen by its ridge height)
   bool saturated{false};  ///< the red channel is clipped at the peak
+  /// Two surfaces about the stripe (PeakOptions::two_surface_min): +1 when the stripe
+  /// lies on the upper one, whose end (its green + blue's change) is below the stripe's
+  /// centre, within the centre of gravity's window (a load hanging just across the
+  /// laser plane); -1 when it lies on the lower one (a block's face under a load's
+  /// bottom edge); 0 with one surface.
+  int surface_edge{0};
 };
 
 struct PeakOptions {
