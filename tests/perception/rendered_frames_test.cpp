@@ -488,6 +488,17 @@ TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
 // them" (no block seen) ranks first. That is the true reading, and the accuracy
 // command's BestReadingIsTrue counts it so; with a block in view it would not be.
 TEST(RenderedFrames, WithEveryBlockHiddenNoBlockSeenIsTheTrueReading) {
+  // Perception on frame c with the default options, prior ROI at the truth.
+  struct Reading {
+    PerceptionDetails d;
+    Observation o;
+  };
+  auto read = [](const ClutterFrame& c) {
+    Reading r;
+    const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise);
+    r.o = perception.Process(c.frame.image, c.prior, &r.d);
+    return r;
+  };
   for (const auto& [k, truth] : {std::pair<int, Pose2>{15, {3.5498651599547935, 0.036810706986756342,
                                                             0.42544587148187318 * kDeg}},
                                  std::pair<int, Pose2>{141, {1.0562729093594196, -0.10711478630004916,
@@ -495,25 +506,23 @@ TEST(RenderedFrames, WithEveryBlockHiddenNoBlockSeenIsTheTrueReading) {
     SCOPED_TRACE("scene " + std::to_string(7000 + k));
     const ClutterFrame c(k, truth);
     for (int j = 0; j < 3; ++j) EXPECT_FALSE(mission::FaceInView(j, c.frame.truth)) << "block " << j;
-    const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise);
-    PerceptionDetails d;
-    const Observation o = perception.Process(c.frame.image, c.prior, &d);
-    ASSERT_TRUE(o.HasPose()) << o.message;
-    for (const PoseHypothesis& h : o.hypotheses) EXPECT_FALSE(mission::TrueAssociation(h, d, c.frame.truth)) << h.label;
-    EXPECT_TRUE(mission::NoneRanksFirst(o)) << o.message;
-    EXPECT_TRUE(mission::BestReadingIsTrue(o, d, c.frame.truth));
+    const Reading r = read(c);
+    ASSERT_TRUE(r.o.HasPose()) << r.o.message;
+    for (const PoseHypothesis& h : r.o.hypotheses)
+      EXPECT_FALSE(mission::TrueAssociation(h, r.d, c.frame.truth)) << h.label;
+    EXPECT_TRUE(mission::NoneRanksFirst(r.o)) << r.o.message;
+    EXPECT_TRUE(mission::BestReadingIsTrue(r.o, r.d, c.frame.truth));
   }
   // All three blocks in view: "none" does not rank first, and the best reading is the
   // first hypothesis.
   const ClutterFrame c(0, {2.5, 0.0, 0.0}, "default");
-  const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise);
-  PerceptionDetails d;
-  const Observation o = perception.Process(c.frame.image, c.prior, &d);
-  ASSERT_TRUE(o.HasPose()) << o.message;
   for (int j = 0; j < 3; ++j) EXPECT_TRUE(mission::FaceInView(j, c.frame.truth)) << "block " << j;
-  EXPECT_FALSE(mission::NoneRanksFirst(o));
-  EXPECT_EQ(mission::BestReadingIsTrue(o, d, c.frame.truth), mission::TrueAssociation(o.hypotheses.front(), d, c.frame.truth));
-  EXPECT_TRUE(mission::BestReadingIsTrue(o, d, c.frame.truth)) << o.hypotheses.front().label;
+  const Reading r = read(c);
+  ASSERT_TRUE(r.o.HasPose()) << r.o.message;
+  EXPECT_FALSE(mission::NoneRanksFirst(r.o));
+  EXPECT_EQ(mission::BestReadingIsTrue(r.o, r.d, c.frame.truth),
+            mission::TrueAssociation(r.o.hypotheses.front(), r.d, c.frame.truth));
+  EXPECT_TRUE(mission::BestReadingIsTrue(r.o, r.d, c.frame.truth)) << r.o.hypotheses.front().label;
 }
 
 // At 1.77 m a load box hangs across the laser plane just before the middle block, as
