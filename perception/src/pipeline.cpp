@@ -2,6 +2,7 @@
 
 #include <Eigen/LU>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -97,6 +98,10 @@ void PerceptionOptions::Validate(const std::string& name) const {
                           "must be in 1..20 (" + std::to_string(colour_stripe_clearance_px) + ")");
   positive("band_edge_min", band_edge_min);
   positive("below_stripe_edge_min", below_stripe_edge_min);
+  positive("above_stripe_edge_min", above_stripe_edge_min);
+  if (!(above_stripe_margin_m >= 0.0 && above_stripe_margin_m <= 0.1))
+    throw ValidationError(name + ".above_stripe_margin_m",
+                          "must be in [0, 0.1] m (" + FormatNumber(above_stripe_margin_m) + ")");
   if (!(below_stripe_window_fraction >= 0.0 && below_stripe_window_fraction <= 1.0))
     throw ValidationError(name + ".below_stripe_window_fraction",
                           "must be in [0, 1] (" + FormatNumber(below_stripe_window_fraction) + ")");
@@ -127,7 +132,10 @@ void PerceptionOptions::Validate(const std::string& name) const {
                                     std::pair{"floor_edge_rate_clutter", floor_edge_rate_clutter},
                                     std::pair{"below_edge_rate_block", below_edge_rate_block},
                                     std::pair{"below_edge_rate_load", below_edge_rate_load},
-                                    std::pair{"below_edge_rate_clutter", below_edge_rate_clutter}})
+                                    std::pair{"below_edge_rate_clutter", below_edge_rate_clutter},
+                                    std::pair{"above_edge_rate_block", above_edge_rate_block},
+                                    std::pair{"above_edge_rate_load", above_edge_rate_load},
+                                    std::pair{"above_edge_rate_clutter", above_edge_rate_clutter}})
     if (!(rate > 0.0 && rate < 1.0))
       throw ValidationError(name + "." + field, "must be in (0, 1) (" + std::to_string(rate) + ")");
   if (min_points < 3) throw ValidationError(name + ".min_points", "must be >= 3 (" + std::to_string(min_points) + ")");
@@ -579,12 +587,18 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
                : 0.0;
   };
   // Per candidate segment, the evidence of both its ends for its being a load.
+  // The floor band's part is kept apart too: an occluder's end that lies where the block
+  // it hides has a side shows that side below the load's bottom, as a block's (below).
   std::vector<double> load_band_evidence(det.segments.size(), 0.0);
+  std::vector<std::array<double, 2>> load_floor_evidence(det.segments.size(), {0.0, 0.0});
   for (int k : cand) {
     const Segment& sk = det.segments[k];
-    for (const auto& [i, u] : {std::pair{sk.first, sk.u_left_px}, std::pair{sk.last, sk.u_right_px}})
+    int end = 0;
+    for (const auto& [i, u] : {std::pair{sk.first, sk.u_left_px}, std::pair{sk.last, sk.u_right_px}}) {
+      load_floor_evidence[k][end++] = floor_evidence(det.points_V[i], u, options_.floor_edge_rate_load);
       load_band_evidence[k] += deck_evidence(det.points_V[i], u, options_.deck_edge_rate_load) +
-                               floor_evidence(det.points_V[i], u, options_.floor_edge_rate_load);
+                               load_floor_evidence[k][end - 1];
+    }
   }
   // Per candidate segment, its appearance (PerceptionOptions::appearance_evidence).
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
@@ -642,8 +656,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       }
     }
   }
-  // Per candidate segment, the strongest horizontal edge of its face below the stripe
-  // (PerceptionOptions::below_stripe_evidence).
+  // Per candidate segment, the fraction of its middle half's samples on a surface that
+  // ends just below the stripe (PerceptionOptions::below_stripe_window_fraction).
   det.below_stripe_edge.assign(det.segments.size(), kNaN);
   det.surface_ends_below.assign(det.segments.size(), kNaN);
   if (options_.below_stripe_evidence) {
@@ -654,7 +668,10 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       for (int i = sk.first + trim; i <= sk.last - trim; ++i, ++n) ends += det.peaks[static_cast<std::size_t>(i)].surface_edge > 0;
       if (n > 0) det.surface_ends_below[static_cast<std::size_t>(k)] = static_cast<double>(ends) / n;
     }
-    const double h_bottom = options_.floor_band_top_m - cp.laser_height_m;
+  }
+  // Per candidate segment, the strongest horizontal edge of the face in a band of rows
+  // above or below its stripe, in G + B (the below- and above-stripe evidence).
+  {
     auto intensity = [&](int u, double v) {  // G + B, linear between rows
       const int r = static_cast<int>(std::floor(v));
       const double t = v - r;
@@ -662,33 +679,39 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       const auto* b = bgr.ptr<std::uint8_t>(r + 1) + 3 * u;
       return (1.0 - t) * (a[0] + a[1]) + t * (b[0] + b[1]);
     };
-    for (int k : cand) {
-      const Segment& sk = det.segments[k];
+    // The band at each sample of the segment's middle half runs from the stripe's row,
+    // `clearance` rows towards the band, to the row of `height` (above the laser plane)
+    // at the sample's point, following the image's drift of a vertical line; resampled
+    // to the median row count of the columns. NaN where fewer than
+    // below_stripe_min_rows rows or three columns are read.
+    auto band_edge = [&](const Segment& sk, double height, bool below) {
       const int trim = sk.Samples() >= 8 ? sk.Samples() / 4 : 0;
       struct Column {
         double u_top, u_bottom, v_top, v_bottom;
       };
       std::vector<Column> cols;
       std::vector<double> rows;
+      const double clearance = options_.below_stripe_clearance_px;
       for (int i = sk.first + trim; i <= sk.last - trim; ++i) {
         const Eigen::Vector2d& q = det.points_V[static_cast<std::size_t>(i)];
         if (!q.allFinite()) continue;
-        const auto bottom = camera_.ProjectAbovePlane(q, h_bottom);
+        const auto end = camera_.ProjectAbovePlane(q, height);
         const auto at = camera_.Project(q);
-        if (!bottom || !at) continue;
+        if (!end || !at) continue;
         const StripePeak& pk = det.peaks[static_cast<std::size_t>(i)];
-        const Column c{pk.u_px, pk.u_px + bottom->x() - at->x(), pk.v_px + options_.below_stripe_clearance_px,
-                       bottom->y()};
+        const double u_end = pk.u_px + end->x() - at->x();
+        const Column c = below ? Column{pk.u_px, u_end, pk.v_px + clearance, end->y()}
+                               : Column{u_end, pk.u_px, end->y(), pk.v_px - clearance};
         if (!(c.v_bottom > c.v_top) || c.v_top < 0.0 || c.v_bottom > bgr.rows - 2.0 ||
             std::min(c.u_top, c.u_bottom) < 0.0 || std::max(c.u_top, c.u_bottom) > bgr.cols - 1.0)
           continue;
         cols.push_back(c);
         rows.push_back(c.v_bottom - c.v_top);
       }
-      if (cols.size() < 3) continue;
+      if (cols.size() < 3) return kNaN;
       std::nth_element(rows.begin(), rows.begin() + static_cast<std::ptrdiff_t>(rows.size() / 2), rows.end());
       const int n = static_cast<int>(std::lround(rows[rows.size() / 2]));
-      if (n < options_.below_stripe_min_rows) continue;
+      if (n < options_.below_stripe_min_rows) return kNaN;
       std::vector<double> profile(static_cast<std::size_t>(n + 1), 0.0);
       for (const Column& c : cols)
         for (int r = 0; r <= n; ++r) {
@@ -701,8 +724,19 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         strongest = std::max(strongest, std::abs(profile[static_cast<std::size_t>(r + 1)] -
                                                  profile[static_cast<std::size_t>(r - 1)]) /
                                             (2.0 * static_cast<double>(cols.size())));
-      det.below_stripe_edge[static_cast<std::size_t>(k)] = strongest;
-    }
+      return strongest;
+    };
+    if (options_.below_stripe_evidence)
+      for (int k : cand)
+        det.below_stripe_edge[static_cast<std::size_t>(k)] =
+            band_edge(det.segments[k], options_.floor_band_top_m - cp.laser_height_m, true);
+    det.above_stripe_edge.assign(det.segments.size(), kNaN);
+    if (options_.above_stripe_evidence)
+      for (int k : cand)
+        det.above_stripe_edge[static_cast<std::size_t>(k)] = band_edge(
+            det.segments[k], pallet_.block_height_m + pallet_.deck_thickness_m + options_.above_stripe_margin_m -
+                                 cp.laser_height_m,
+            false);
   }
   // Per candidate segment, the background step across its stripe
   // (PerceptionOptions::background_step_exclusion).
@@ -740,7 +774,15 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     const bool found = in_window || s >= options_.below_stripe_edge_min;
     return found ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
   };
-  for (int k : cand) load_band_evidence[static_cast<std::size_t>(k)] += below_evidence(k, options_.below_edge_rate_load);
+  auto above_evidence = [&](int k, double rate) {
+    const double s = det.above_stripe_edge[static_cast<std::size_t>(k)];
+    if (!std::isfinite(s)) return 0.0;
+    const double rc = options_.above_edge_rate_clutter;
+    return s >= options_.above_stripe_edge_min ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
+  };
+  for (int k : cand)
+    load_band_evidence[static_cast<std::size_t>(k)] +=
+        below_evidence(k, options_.below_edge_rate_load) + above_evidence(k, options_.above_edge_rate_load);
   // The appearance evidence of a hypothesis's assigned segments: per feature, the
   // segments' medoid (the one nearest all others) is the pallet's reference, and each
   // other segment's difference from it is scored, k - 1 contrasts for k segments.
@@ -938,13 +980,15 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     return static_cast<int>(std::count_if(edges.begin(), edges.end(),
                                           [&](const EdgeFeature& e) { return e.block == block && e.side == side; }));
   };
-  auto log_likelihood = [&](const Candidate& c) {
+  auto log_likelihood = [&](const Candidate& c, LikelihoodTerms* terms = nullptr) {
+    LikelihoodTerms t;
     // Relative to every candidate segment being clutter: the association's geometry,
     // and each edge the fit used at its residual under the fitted pose against lying
     // anywhere in its gate. The residual's std here adds a systematic part to the edge
     // noise: edges of blocks far apart disagree with one rigid pose by a few tenths of a
     // pixel, which would otherwise count against every block a hypothesis adds.
-    double ll = c.geometry + c.fit.log_size_prior;
+    t.geometry = c.geometry;
+    t.size_prior = c.fit.log_size_prior;
     for (const EdgeFeature& e : c.edges) {
       if (e.sigma_px > 0.0) continue;  // stripe ends: the segments' widths already score them
       const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, &c.fit, e.kind);
@@ -955,13 +999,13 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         sigma = std::hypot(sigma, half);
         window += 2.0 * half;  // it was searched for about both ends
       }
-      ll += std::isfinite(r) && std::isfinite(sigma) ? log_normal(r, sigma) + std::log(window) : 0.0;
+      t.edges += std::isfinite(r) && std::isfinite(sigma) ? log_normal(r, sigma) + std::log(window) : 0.0;
     }
     // An assigned block's side without any image edge where the hypothesis puts one.
     for (int j = 0; j < n_blocks; ++j)
       if (c.hypothesis.segment_of_block[j] >= 0)
         for (int side = 0; side < 2; ++side)
-          if (side_edges(c.edges, j, side) == 0) ll += options_.log_missing_edge;
+          if (side_edges(c.edges, j, side) == 0) t.missing_edges += options_.log_missing_edge;
     // The deck's board above each assigned block's inner sides (its outer sides at the
     // board's ends show the board's own end), and the floor band at every side. Read at
     // the assigned segment's end nearer to the side: where the side is if the segment is
@@ -978,12 +1022,13 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const double u_end =
             std::abs(sj.u_left_px - at->x()) < std::abs(sj.u_right_px - at->x()) ? sj.u_left_px : sj.u_right_px;
         if (std::abs(y) <= 0.5 * pallet_.width_m - 0.01)
-          ll += deck_evidence(p_V, u_end, options_.deck_edge_rate_block);
-        ll += floor_evidence(p_V, u_end, options_.floor_edge_rate_block);
+          t.deck += deck_evidence(p_V, u_end, options_.deck_edge_rate_block);
+        t.floor += floor_evidence(p_V, u_end, options_.floor_edge_rate_block);
       }
-      ll += below_evidence(c.hypothesis.segment_of_block[j], options_.below_edge_rate_block);
+      t.below += below_evidence(c.hypothesis.segment_of_block[j], options_.below_edge_rate_block);
+      t.above += above_evidence(c.hypothesis.segment_of_block[j], options_.above_edge_rate_block);
     }
-    ll += appearance_evidence(c.hypothesis.segment_of_block);
+    t.appearance = appearance_evidence(c.hypothesis.segment_of_block);
     const Pose2 X_PV = Inverse(c.fit.X_VP);
     std::vector<bool> used_occluders(det.segments.size(), false);
     for (int j = 0; j < n_blocks; ++j) {
@@ -1026,8 +1071,17 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const double sa = std::sqrt(l.var_slope / std::pow(1.0 + l.slope * l.slope, 2) +
                                     options_.parallel_sigma_rad * options_.parallel_sigma_rad);
         if (std::abs(ra) > options_.gate_sigmas * sa) continue;
-        const double gain = -std::log(options_.occluder_depth_span_m) - std::log(sk.width_m + b.width_m) +
-                            log_normal(ra, sa) - log_place_clutter + load_band_evidence[k];
+        double gain = -std::log(options_.occluder_depth_span_m) - std::log(sk.width_m + b.width_m) +
+                      log_normal(ra, sa) - log_place_clutter + load_band_evidence[k];
+        if (options_.floor_band_at_hidden_sides) {
+          int end = 0;
+          for (const auto& [i, u] : {std::pair{sk.first, sk.u_left_px}, std::pair{sk.last, sk.u_right_px}}) {
+            const double off = std::min(std::abs(u - u_lo), std::abs(u - u_hi));
+            if (off <= options_.band_edge_half_window_px)
+              gain += floor_evidence(det.points_V[i], u, options_.floor_edge_rate_block) - load_floor_evidence[k][end];
+            ++end;
+          }
+        }
         if (gain > occluder) occluder = gain, occluder_k = k;
       }
       int nearer = 0;
@@ -1037,14 +1091,16 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       // The likelier of the two explanations (they exclude each other).
       if (occluder_k >= 0 && options_.log_occluder_prior + occluder > unseen) {
         used_occluders[occluder_k] = true;
-        ll += options_.log_occluder_prior + occluder;
+        t.occluders += options_.log_occluder_prior + occluder;
       } else {
-        ll += unseen;
+        t.unseen += unseen;
       }
     }
     for (const EdgeFeature& e : c.edges)
-      if (e.kind == EdgeKind::kFlatEnd && side_edges(c.edges, e.block, e.side) == 1) ll += options_.log_missed_bevel;
-    return ll;
+      if (e.kind == EdgeKind::kFlatEnd && side_edges(c.edges, e.block, e.side) == 1)
+        t.missed_bevels += options_.log_missed_bevel;
+    if (terms) *terms = t;
+    return t.Sum();
   };
   // The covariance of the pose that the first assigned block's segment gives alone: its
   // line's depth and slope with half the coplanarity and parallelism slack each, and its
@@ -1443,6 +1499,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     obs.hypotheses.push_back(c.hypothesis);
     det.fits.push_back(c.fit);
     det.edges.push_back(c.edges);
+    if (details) log_likelihood(c, &det.terms.emplace_back());
   }
   for (const StripeSample& s : fitted.front().samples) {
     const auto q = camera_.Triangulate({s.u_px, s.v_px});
@@ -1455,7 +1512,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     none.fit.log_size_prior = 0.0;
     none.edges.clear();
     std::fill(none.hypothesis.segment_of_block.begin(), none.hypothesis.segment_of_block.end(), -1);
-    obs.none_log_likelihood = log_likelihood(none);
+    obs.none_log_likelihood = log_likelihood(none, details ? &det.none_terms : nullptr);
   }
   const PoseHypothesis& h0 = obs.hypotheses.front();
   std::string msg = std::to_string(obs.hypotheses.size()) + " hypotheses; best '" + h0.label + "' (" +

@@ -383,6 +383,12 @@ void PeakOptions::Validate(const std::string& name) const {
     throw ValidationError(name + ".ridge_gap_px", "must be in 2..12 (" + std::to_string(ridge_gap_px) + ")");
   if (!std::isfinite(two_surface_min) || two_surface_min < 0.0)
     throw ValidationError(name + ".two_surface_min", "must be >= 0 (" + std::to_string(two_surface_min) + ")");
+  if (!std::isfinite(two_surface_noise_sigmas) || two_surface_noise_sigmas < 0.0)
+    throw ValidationError(name + ".two_surface_noise_sigmas",
+                          "must be >= 0 (" + std::to_string(two_surface_noise_sigmas) + ")");
+  if (two_surface_neighbours < 0 || two_surface_neighbours > 4)
+    throw ValidationError(name + ".two_surface_neighbours",
+                          "must be in 0..4 (" + std::to_string(two_surface_neighbours) + ")");
   if (!std::isfinite(two_surface_filtered_min) || two_surface_filtered_min < 0.0)
     throw ValidationError(name + ".two_surface_filtered_min",
                           "must be >= 0 (" + std::to_string(two_surface_filtered_min) + ")");
@@ -506,13 +512,105 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
     int split{-1};
     float a{0.0f}, b{0.0f};
   };
-  auto two_surface_split = [&](const Column& col, int w) {
+  // The sides' levels of column c's window, and whether they are two surfaces: the sign
+  // of the green + blue's change from above to below, 0 when one surface. Per window,
+  // the thresholds are also at least two_surface_noise_sigmas times the robust std
+  // (1.4826 median absolute deviation) of the sides' changes over the frame's columns,
+  // most of which have one surface: on a sensor whose noise (speckled cross-talk of a
+  // wide stripe, read noise) moves the sides' few pixels by tens of DN, noise alone
+  // would otherwise split one surface.
+  struct Sides {
+    int ia{0}, ib{0}, sign{0};
+    float a{0.0f}, b{0.0f}, gb_a{0.0f}, gb_b{0.0f};
+  };
+  auto raw_sides = [&](const Column& col, int w) {
+    Sides s;
+    s.ia = col.i0 - w - 1, s.ib = col.i0 + w + 1;
+    if (s.ia - 1 < 0 || s.ib + 1 >= col.n) return s;
+    s.a = 0.5f * (col.prof[s.ia] + col.prof[s.ia - 1]), s.gb_a = 0.5f * (col.gb[s.ia] + col.gb[s.ia - 1]);
+    s.b = 0.5f * (col.prof[s.ib] + col.prof[s.ib + 1]), s.gb_b = 0.5f * (col.gb[s.ib] + col.gb[s.ib + 1]);
+    s.sign = 2;  // read
+    return s;
+  };
+  struct WindowSurfaces {
+    int w{0};
+    float gb_min{0.0f}, f_min{0.0f};
+    std::vector<int> sign;
+  };
+  std::vector<WindowSurfaces> surface_cache;
+  auto window_surfaces = [&](int w) -> const WindowSurfaces& {
+    for (const WindowSurfaces& ws : surface_cache)
+      if (ws.w == w) return ws;
+    WindowSurfaces ws;
+    ws.w = w;
+    ws.gb_min = two_surface, ws.f_min = two_surface_filtered;
+    std::vector<Sides> all;
+    all.reserve(columns.size());
+    for (const Column& col : columns) all.push_back(raw_sides(col, w));
+    if (options.two_surface_noise_sigmas > 0.0) {
+      // The pixels' noise: the robust std of the differences between the two pixels of
+      // one side (one surface, whatever the scene's variety), over sqrt 2; the change
+      // between two sides' means of two pixels each has that std.
+      auto noise_sd = [&](bool green_blue) {
+        std::vector<float> d;
+        d.reserve(2 * columns.size());
+        for (std::size_t i = 0; i < columns.size(); ++i) {
+          if (all[i].sign != 2) continue;
+          const float* v = green_blue ? columns[i].gb : columns[i].prof;
+          d.push_back(v[all[i].ia] - v[all[i].ia - 1]);
+          d.push_back(v[all[i].ib + 1] - v[all[i].ib]);
+        }
+        if (d.size() < 20) return 0.0f;
+        const auto mid = d.begin() + static_cast<std::ptrdiff_t>(d.size() / 2);
+        for (float& x : d) x = std::abs(x);
+        std::nth_element(d.begin(), mid, d.end());
+        return 1.4826f * *mid / std::sqrt(2.0f);
+      };
+      const float k = static_cast<float>(options.two_surface_noise_sigmas);
+      ws.gb_min = std::max(ws.gb_min, k * noise_sd(true));
+      ws.f_min = std::max(ws.f_min, k * noise_sd(false));
+    }
+    ws.sign.assign(columns.size(), 0);
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      const Sides& sd = all[i];
+      if (sd.sign != 2) continue;
+      const float dgb = sd.gb_a - sd.gb_b;
+      if (two_surface > 0.0f && std::abs(dgb) >= ws.gb_min && std::abs(sd.a - sd.b) >= ws.f_min &&
+          (sd.a - sd.b) / dgb < 2.0f)
+        ws.sign[i] = dgb > 0.0f ? 1 : -1;
+    }
+    surface_cache.push_back(std::move(ws));
+    return surface_cache.back();
+  };
+  // A surface boundary runs along the stripe over neighbouring columns, while noise on
+  // the sides' few pixels makes two surfaces of one column alone: column c's sides count
+  // as two surfaces when at least two_surface_neighbours of its four nearest columns
+  // (+-2, adjacent in the image) see the same change (0: every column by itself).
+  const int neighbours_needed = options.two_surface_neighbours;
+  auto sides = [&](std::size_t c, int w) {
+    Sides sd = raw_sides(columns[c], w);
+    const WindowSurfaces& ws = window_surfaces(w);
+    sd.sign = ws.sign[c];
+    if (sd.sign != 0 && neighbours_needed > 0) {
+      int agree = 0;
+      for (const int d : {-2, -1, 1, 2}) {
+        const long j = static_cast<long>(c) + d;
+        if (j < 0 || j >= static_cast<long>(columns.size()) ||
+            columns[static_cast<std::size_t>(j)].u != columns[c].u + d)
+          continue;
+        agree += ws.sign[static_cast<std::size_t>(j)] == sd.sign;
+      }
+      if (agree < neighbours_needed) sd.sign = 0;
+    }
+    return sd;
+  };
+  auto two_surface_split = [&](std::size_t c, int w) {
     TwoSurfaceSplit t;
-    const int ia = col.i0 - w - 1, ib = col.i0 + w + 1;
-    if (ia - 1 < 0 || ib + 1 >= col.n) return t;
-    const float a = 0.5f * (col.prof[ia] + col.prof[ia - 1]), gb_a = 0.5f * (col.gb[ia] + col.gb[ia - 1]);
-    const float b = 0.5f * (col.prof[ib] + col.prof[ib + 1]), gb_b = 0.5f * (col.gb[ib] + col.gb[ib + 1]);
-    if (!two_surfaces(a, gb_a, b, gb_b)) return t;
+    const Column& col = columns[c];
+    const Sides sd = sides(c, w);
+    if (sd.sign == 0) return t;
+    const int ia = sd.ia, ib = sd.ib;
+    const float a = sd.a, b = sd.b, gb_a = sd.gb_a, gb_b = sd.gb_b;
     int split = ia + 1;
     double cost = 0.0;
     for (int i = ia + 1; i < ib; ++i) cost += std::abs(col.gb[i] - gb_b);
@@ -524,9 +622,10 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
     t.split = split, t.a = a, t.b = b;
     return t;
   };
-  auto wide_offset = [&](const Column& col, int w) {
+  auto wide_offset = [&](std::size_t c, int w) {
+    const Column& col = columns[c];
     if (!col.saturated) {
-      const TwoSurfaceSplit t = two_surface_split(col, w);
+      const TwoSurfaceSplit t = two_surface_split(c, w);
       if (t.split >= 0) {
         double sw = 0.0, swx = 0.0;
         for (int i = col.i0 - w; i <= col.i0 + w; ++i) {
@@ -567,7 +666,7 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
           const Column& col = columns[i + k];
           ok = k == 0 || col.u == columns[i + k - 1].u + 1;
           if (!ok) break;
-          const double v = col.a + col.i0 + wide_offset(col, w);
+          const double v = col.a + col.i0 + wide_offset(i + k, w);
           ok = std::isfinite(v) && (k == 0 || std::abs(v - prev) < 8.0);
           prev = v;
           const double u = k;
@@ -590,10 +689,11 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
   }
   // Pass 2: the sub-pixel offsets.
   peaks.reserve(columns.size());
-  for (const Column& col : columns) {
+  for (std::size_t c = 0; c < columns.size(); ++c) {
+    const Column& col = columns[c];
     double off = std::numeric_limits<double>::quiet_NaN();
     if (options.estimator == PeakEstimator::kCentreOfGravityWide) {
-      off = wide_offset(col, cog_w);
+      off = wide_offset(c, cog_w);
     } else if (col.saturated) {
       // A clipped profile keeps its symmetric flanks: the Blais-Rioux zero crossing (over
       // +-2 px) still finds its centre; the plateau's centre only when that fails.
@@ -612,7 +712,7 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
     if (!std::isfinite(off)) continue;
     StripePeak pk{static_cast<double>(col.u), col.a + col.i0 + off, col.prof[col.i0], col.saturated};
     if (!col.saturated) {
-      const TwoSurfaceSplit t = two_surface_split(col, cog_w);
+      const TwoSurfaceSplit t = two_surface_split(c, cog_w);
       // Pixel centre i0 + off lies before the split (the upper side) or not.
       if (t.split >= 0) pk.surface_edge = col.i0 + off + 0.5 < t.split ? +1 : -1;
     }

@@ -3,6 +3,7 @@
 // and 8-bit quantisation; the comparison that chose PeakOptions' default estimator.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -147,39 +148,58 @@ TEST(PeakEstimator, SaturatedPlateauKeepsItsCentre) {
   EXPECT_LT(worst, 0.1);
 }
 
-// A red load's face (orange: bright under k R - G - B) ends 1.5 px above a block's
-// stripe, which lies on grey-brown wood (as under a load's bottom edge hanging just over
-// the laser plane, scene 7045). With one background level for both surfaces the ridge
-// and the centre of gravity are pulled toward the load; with the level of the surface
-// each pixel belongs to (by its green + blue), the row is the stripe's.
-TEST(PeakEstimator, StripeJustUnderARedSurfaceKeepsItsRow) {
-  const int rows = 80, cols = 200;
+// A block's stripe on grey-brown wood, 200 columns, rows 41 + 0.004 u, and in the
+// columns `load_over(u)` a red load's face (orange: bright under k R - G - B) ending
+// 1.5 px above the stripe (as under a load's bottom edge hanging just over the laser
+// plane, scene 7045); `noise_dn` of Gaussian noise per channel and pixel.
+struct LoadEdgeFrame {
+  static constexpr int kRows = 80, kCols = 200;
+  cv::Mat bgr;
+  std::vector<double> truth;
+};
+template <typename LoadOver>
+LoadEdgeFrame RenderLoadEdge(LoadOver load_over, double noise_dn = 0.0, unsigned seed = 1) {
+  LoadEdgeFrame f;
   const cv::Vec3b load(52, 94, 167), wood(89, 111, 149);  // B, G, R as rendered
-  cv::Mat bgr(rows, cols, CV_8UC3);
+  f.bgr.create(LoadEdgeFrame::kRows, LoadEdgeFrame::kCols, CV_8UC3);
+  f.truth.resize(LoadEdgeFrame::kCols);
   const double sigma = 1.2, amplitude = 70.0;
-  std::vector<double> truth(cols);
-  for (int u = 0; u < cols; ++u) {
-    truth[u] = 41.0 + 0.004 * u;  // 0.8 px of drift: the rows' pixel phase varies
-    const double edge = truth[u] - 1.5;  // the load's bottom edge, 1.5 px above the stripe
-    for (int v = 0; v < rows; ++v) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0.0, noise_dn);
+  for (int u = 0; u < LoadEdgeFrame::kCols; ++u) {
+    f.truth[u] = 41.0 + 0.004 * u;  // 0.8 px of drift: the rows' pixel phase varies
+    const double edge = load_over(u) ? f.truth[u] - 1.5 : -1.0;  // the load's bottom edge
+    for (int v = 0; v < LoadEdgeFrame::kRows; ++v) {
       // Unit area times amplitude: about 23 DN of red at the peak.
-      const double laser = amplitude * PixelGaussian(v, truth[u], sigma) / (sigma * std::sqrt(2.0 * 3.14159265358979323846));
+      const double laser = amplitude * PixelGaussian(v, f.truth[u], sigma) / (sigma * std::sqrt(2.0 * 3.14159265358979323846));
       // The pixel's share of each surface (the edge inside a pixel mixes them).
       const double w_load = std::clamp(edge - (v - 0.5), 0.0, 1.0);
-      cv::Vec3b& px = bgr.at<cv::Vec3b>(v, u);
+      cv::Vec3b& px = f.bgr.at<cv::Vec3b>(v, u);
       for (int ch = 0; ch < 3; ++ch) {
         const double base = w_load * load[ch] + (1.0 - w_load) * wood[ch];
-        px[ch] = static_cast<std::uint8_t>(std::clamp(std::round(base + (ch == 2 ? laser : 0.0)), 0.0, 255.0));
+        const double n = noise_dn > 0.0 ? noise(rng) : 0.0;
+        px[ch] = static_cast<std::uint8_t>(std::clamp(std::round(base + (ch == 2 ? laser : 0.0) + n), 0.0, 255.0));
       }
     }
   }
-  Roi roi{0, cols - 1, 10, rows - 11};
-  const StripeLine line = LineThrough(41.0, 0.004);
+  return f;
+}
+
+std::vector<StripePeak> Peaks(const LoadEdgeFrame& f, const PeakOptions& o) {
+  const Roi roi{0, LoadEdgeFrame::kCols - 1, 10, LoadEdgeFrame::kRows - 11};
+  return FindStripePeaks(f.bgr, roi, {LineThrough(41.0, 0.004)}, o);
+}
+
+// With one background level for both surfaces the ridge and the centre of gravity are
+// pulled toward the load; with the level of the surface each pixel belongs to (by its
+// green + blue), the row is the stripe's.
+TEST(PeakEstimator, StripeJustUnderARedSurfaceKeepsItsRow) {
+  const LoadEdgeFrame f = RenderLoadEdge([](int) { return true; });
   // The columns found and their mean row error.
   auto measure = [&](const PeakOptions& o) {
-    const std::vector<StripePeak> peaks = FindStripePeaks(bgr, roi, {line}, o);
+    const std::vector<StripePeak> peaks = Peaks(f, o);
     double sum = 0.0;
-    for (const StripePeak& p : peaks) sum += p.v_px - truth[static_cast<int>(p.u_px)];
+    for (const StripePeak& p : peaks) sum += p.v_px - f.truth[static_cast<int>(p.u_px)];
     return std::pair<int, double>(static_cast<int>(peaks.size()), peaks.empty() ? 0.0 : sum / peaks.size());
   };
   PeakOptions one_level;
@@ -188,12 +208,41 @@ TEST(PeakEstimator, StripeJustUnderARedSurfaceKeepsItsRow) {
   const auto [n_without, without] = measure(one_level);
   std::printf("two surfaces: %d columns, mean row error %.3f px; one level: %d columns, %.3f px\n", n_with, with,
               n_without, without);
+  const int cols = LoadEdgeFrame::kCols;
   EXPECT_GT(n_with, cols * 9 / 10);
   EXPECT_LT(std::abs(with), 0.15);
   // One level: the ridge over wood is the stripe less the load's level, under the
   // amplitude floor in most columns, and the rest are pulled toward the load (above).
   EXPECT_LT(n_without, cols / 2);
   EXPECT_LT(without, -0.5);
+}
+
+// The centre of gravity's split needs a boundary running along the stripe and a step
+// above the sensor's noise. A load's edge in every fifth column alone is not split
+// (two_surface_neighbours); with each column by itself it is. Under 8 DN of noise per
+// channel (the filtered level's pixel noise about 20 DN), the 90 DN step over every
+// column is under six times the noise and not split (two_surface_noise_sigmas); without
+// that condition the noise splits it in most columns.
+TEST(PeakEstimator, IsolatedOrNoisyColumnsKeepOneLevel) {
+  auto split = [](const std::vector<StripePeak>& peaks) {
+    return static_cast<int>(std::count_if(peaks.begin(), peaks.end(), [](const StripePeak& p) { return p.surface_edge != 0; }));
+  };
+  const LoadEdgeFrame isolated = RenderLoadEdge([](int u) { return u % 5 == 0; });
+  PeakOptions each_column;
+  each_column.two_surface_neighbours = 0;
+  const int split_isolated = split(Peaks(isolated, PeakOptions{}));
+  const int split_each = split(Peaks(isolated, each_column));
+  EXPECT_EQ(split_isolated, 0);
+  EXPECT_GE(split_each, LoadEdgeFrame::kCols / 5 * 8 / 10);  // most of the 40 load columns
+
+  const LoadEdgeFrame noisy = RenderLoadEdge([](int) { return true; }, 8.0);
+  PeakOptions no_gate;
+  no_gate.two_surface_noise_sigmas = 0.0;
+  const std::vector<StripePeak> gated = Peaks(noisy, PeakOptions{}), ungated = Peaks(noisy, no_gate);
+  std::printf("isolated: %d split (each column by itself %d); noisy: %d of %zu split (without the noise gate %d of %zu)\n",
+              split_isolated, split_each, split(gated), gated.size(), split(ungated), ungated.size());
+  EXPECT_LT(split(gated), static_cast<int>(gated.size()) / 20);
+  EXPECT_GT(split(ungated), static_cast<int>(ungated.size()) / 2);
 }
 
 }  // namespace

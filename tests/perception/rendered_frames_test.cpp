@@ -428,6 +428,7 @@ TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
   PerceptionOptions with;
   with.deck_band_evidence = false;  // the occluder rule alone (the deck's board is tested below)
   with.below_stripe_evidence = false;  // the box's bottom edge mends this frame too
+  with.above_stripe_evidence = false;  // and so does its face above the stripe
   PerceptionOptions without = with;
   without.log_occluder_prior = -1000.0;  // the occluder explanation never the likelier
   ExpectOptionMendsClutterFrame(407, {2.2839452077047886, 0.073335501242597106, 8.2602327245268867 * kDeg}, with,
@@ -443,6 +444,7 @@ TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
   PerceptionOptions with;
   with.appearance_evidence = false;  // the deck's board alone (appearance mends this frame too, below)
   with.below_stripe_evidence = false;  // and so does the box's bottom edge
+  with.above_stripe_evidence = false;  // and its face above the stripe
   // The peaks with one background level. With two (PeakOptions::two_surface_min) the
   // box's own stripe, under its bottom edge, reads at its true depth, close to the
   // hidden right block's place, and the box is taken for that block with the board's
@@ -462,6 +464,7 @@ TEST(RenderedFrames, LoadsAppearanceTellsItFromABlock) {
   PerceptionOptions with;
   with.deck_band_evidence = false;
   with.below_stripe_evidence = false;
+  with.above_stripe_evidence = false;
   with.peaks.two_surface_min = 0.0;  // as above
   PerceptionOptions without = with;
   without.appearance_evidence = false;
@@ -476,6 +479,7 @@ TEST(RenderedFrames, LoadsAppearanceTellsItFromABlock) {
 TEST(RenderedFrames, BlocksSidesReachingTheFloorKeepItsOwnSegment) {
   PerceptionOptions with;
   with.appearance_evidence = false;  // the floor band alone
+  with.above_stripe_evidence = false;  // the deck's top over the block's face keeps it too
   with.peaks.two_surface_min = 0.0;   // the two-surface peaks mend this frame too
   PerceptionOptions without = with;
   without.floor_band_evidence = false;
@@ -532,10 +536,44 @@ TEST(RenderedFrames, WithEveryBlockHiddenNoBlockSeenIsTheTrueReading) {
 TEST(RenderedFrames, LoadsBottomEdgeBelowTheStripeTellsItFromABlock) {
   PerceptionOptions with;
   with.peaks.two_surface_min = 0.0;  // the two-surface peaks mend this frame too
+  with.above_stripe_evidence = false;  // and so does the box's face above the stripe
   PerceptionOptions without = with;
   without.below_stripe_evidence = false;
   ExpectOptionMendsClutterFrame(197, {1.7693777220702138, 0.11985568159808177, 8.2557870648042737 * kDeg}, with,
                                 without, -1.0);
+}
+
+// At 2.60 m a load box hangs across the laser plane before the hidden middle block, as
+// wide as it and within millimetres of its place, and is read as the middle block
+// beside the left and right ones. Above the stripe a block's face ends at the deck's top
+// (the deck's top face or a load standing back begins there), while the box's face runs
+// on unbroken to its top. With that evidence the outer two blocks alone are the answer.
+TEST(RenderedFrames, LoadsFaceRunningOnOverTheDeckTellsItFromABlock) {
+  PerceptionOptions with;
+  PerceptionOptions without = with;
+  without.above_stripe_evidence = false;
+  ExpectOptionMendsClutterFrame(103, {2.6035684020475998, -0.10571105369923639, -0.64578648576048536 * kDeg}, with,
+                                without, -1.0);
+  // The evidence itself: the outer blocks' faces show the edge, the box's does not (the
+  // segments are the same with the term on or off).
+  const ClutterFrame c(103, {2.6035684020475998, -0.10571105369923639, -0.64578648576048536 * kDeg});
+  PerceptionDetails d, d_without;
+  const Observation o = Perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise, without)
+                            .Process(c.frame.image, c.prior, &d_without);
+  Perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise, with).Process(c.frame.image, c.prior, &d);
+  ASSERT_TRUE(o.HasPose()) << o.message;
+  ASSERT_EQ(d.segments.size(), d_without.segments.size());
+  const PoseHypothesis& wrong = o.hypotheses.front();
+  for (int j = 0; j < 3; ++j) {
+    const int k = wrong.segment_of_block[static_cast<std::size_t>(j)];
+    ASSERT_GE(k, 0) << wrong.label;
+    const double edge = d.above_stripe_edge[static_cast<std::size_t>(k)];
+    if (j == 1) {
+      EXPECT_LT(edge, without.above_stripe_edge_min) << "the box taken for the middle block";
+    } else {
+      EXPECT_GE(edge, without.above_stripe_edge_min) << "block " << j;
+    }
+  }
 }
 
 // At 1.37 m a load box hangs over the middle block with its bottom edge just above the

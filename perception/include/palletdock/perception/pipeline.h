@@ -169,6 +169,10 @@ struct PerceptionOptions {
   double floor_edge_rate_block{0.95};
   double floor_edge_rate_load{0.4};
   double floor_edge_rate_clutter{0.7};
+  /// A load hiding a block hangs over the block's face, which reaches the floor below it:
+  /// an occluder's end within band_edge_half_window_px of the hidden block's side shows
+  /// that side in the floor band, scored with the block's rate instead of the load's.
+  bool floor_band_at_hidden_sides{true};
   /// Below the stripe: a block's face runs unbroken from the floor to the deck, while a
   /// load hanging across the laser plane ends a little below it, over whatever stands
   /// behind (a hidden block's face, a pocket, the floor). Per candidate segment, over the
@@ -205,6 +209,19 @@ struct PerceptionOptions {
   double below_edge_rate_load{0.8};
   double below_edge_rate_clutter{0.7};
   double below_stripe_window_fraction{0.25};
+  /// Above the stripe: a block's face ends at the deck's top (the board over it is flush
+  /// and of the same wood), where the deck's top face, a load standing back on it or the
+  /// background begins; a load hanging across the laser plane runs on unbroken to its
+  /// box's top, at least 0.15 m higher. Per candidate segment, as below the stripe but
+  /// over the rows from below_stripe_clearance_px above the stripe up to
+  /// above_stripe_margin_m over the deck's top: an edge is found at above_stripe_edge_min
+  /// (DN) and scored with the rates below (measured, docs/perception.md).
+  bool above_stripe_evidence{true};
+  double above_stripe_margin_m{0.012};
+  double above_stripe_edge_min{3.0};
+  double above_edge_rate_block{0.93};
+  double above_edge_rate_load{0.08};
+  double above_edge_rate_clutter{0.12};
   /// Appearance: the front blocks of one pallet are the same wood under the same laser,
   /// so the segments a hypothesis assigns to blocks should look alike, while a load or
   /// other clutter taken for a block need not. Per assigned segment, two features: the
@@ -234,6 +251,28 @@ struct PerceptionOptions {
 };
 
 /// What the pipeline saw on the way, for tests and studies.
+/// A hypothesis's log-likelihood (relative to every candidate segment being clutter)
+/// term by term, as docs/perception.md step 11 lists them; `Sum()` is the
+/// hypothesis's `log_likelihood`.
+struct LikelihoodTerms {
+  double geometry = 0.0;       ///< widths, spacings and the common front line
+  double size_prior = 0.0;     ///< the fitted sizes' log prior
+  double edges = 0.0;          ///< the fit's image edges at their residuals
+  double missing_edges = 0.0;  ///< assigned sides without an edge
+  double deck = 0.0;           ///< the deck's board over assigned inner sides
+  double floor = 0.0;          ///< the floor band at assigned sides
+  double below = 0.0;          ///< the face below the stripe of assigned segments
+  double above = 0.0;          ///< the face above the stripe of assigned segments
+  double appearance = 0.0;     ///< reflectance and colour of the assigned segments
+  double unseen = 0.0;         ///< blocks left unassigned: log_hidden or log_occluded
+  double occluders = 0.0;      ///< blocks left unassigned, explained by an occluder
+  double missed_bevels = 0.0;  ///< sides seen only at their flat end
+  double Sum() const {
+    return geometry + size_prior + edges + missing_edges + deck + floor + below + above + appearance + unseen +
+           occluders + missed_bevels;
+  }
+};
+
 struct PerceptionDetails {
   Roi roi{};
   std::vector<StripeLine> lines{};  ///< the Radon lines searched, strongest first, frame coordinates
@@ -243,12 +282,17 @@ struct PerceptionDetails {
   std::vector<Segment> segments{};
   std::vector<FrontFitResult> fits{};  ///< parallel to the observation's hypotheses
   std::vector<std::vector<EdgeFeature>> edges{};  ///< the image edges each fit used, parallel to fits
+  std::vector<LikelihoodTerms> terms{};            ///< each hypothesis's log-likelihood by term, parallel to fits
+  LikelihoodTerms none_terms{};                    ///< the same for "none of them" (Observation::none_log_likelihood)
   /// Per segment, the strongest horizontal edge of the face below the stripe
   /// (PerceptionOptions::below_stripe_evidence; DN of G + B per row); NaN where not read.
   std::vector<double> below_stripe_edge{};
   /// Per segment, the fraction of its middle half's samples on a surface that ends just
   /// below the stripe (StripePeak::surface_edge +1); NaN where not read.
   std::vector<double> surface_ends_below{};
+  /// Per segment, the strongest horizontal edge of the face from above the stripe to
+  /// just over the deck's top (PerceptionOptions::above_stripe_evidence); NaN where not read.
+  std::vector<double> above_stripe_edge{};
   /// Per segment, the median |background step| across its stripe (DN of G + B;
   /// PerceptionOptions::background_step_exclusion); NaN where not read.
   std::vector<double> background_step{};

@@ -169,9 +169,22 @@ struct PeakOptions {
   /// shares, and the centre of gravity's baseline is split where the green + blue
   /// changes, instead of one level for both. A red load's face over a block's stripe
   /// otherwise loses the stripe or pulls its peaks 1-3 px toward the load (0.1-0.3 m of
-  /// range at 4 m). Columns with one surface about the stripe are read as without it.
+  /// range at 4 m), and a load's stripe over a block's face 0.3-1 px the other way (its
+  /// range 2-6 cm too deep at 3.4-4 m: a load hanging that far in front of a hidden
+  /// block reads at the block's place). Columns with one surface about the stripe are
+  /// read as without it.
   double two_surface_min{20.0};
-  double two_surface_filtered_min{60.0};
+  double two_surface_filtered_min{20.0};
+  /// The centre of gravity's split also needs: at least two_surface_neighbours of the
+  /// column's four nearest columns (+-2, adjacent in the image) to see the same change
+  /// (a surface boundary runs along the stripe, noise on the sides' few pixels does not;
+  /// 0: each column by itself), and both changes to reach two_surface_noise_sigmas times
+  /// the frame's pixel noise in that channel (the robust std of the differences between
+  /// the two pixels of one side, over sqrt 2, over the frame's columns; 0: off), so that
+  /// on a noisy sensor the thresholds rise with its noise (scenarios/paper.json: about
+  /// 55 DN on the filtered levels against the default's 20).
+  int two_surface_neighbours{2};
+  double two_surface_noise_sigmas{6.0};
   void Validate(const std::string& name = "peaks") const;
 };
 
