@@ -3,6 +3,7 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <array>
+#include <tuple>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -99,6 +100,9 @@ void PerceptionOptions::Validate(const std::string& name) const {
   positive("band_edge_min", band_edge_min);
   positive("below_stripe_edge_min", below_stripe_edge_min);
   positive("above_stripe_edge_min", above_stripe_edge_min);
+  if (!(board_cover_margin_m >= 0.0 && board_cover_margin_m < 0.05))
+    throw ValidationError(name + ".board_cover_margin_m",
+                          "must be in [0, 0.05) m (" + FormatNumber(board_cover_margin_m) + ")");
   if (!(above_stripe_margin_m >= 0.0 && above_stripe_margin_m <= 0.1))
     throw ValidationError(name + ".above_stripe_margin_m",
                           "must be in [0, 0.1] m (" + FormatNumber(above_stripe_margin_m) + ")");
@@ -124,6 +128,16 @@ void PerceptionOptions::Validate(const std::string& name) const {
     throw ValidationError(name + ".floor_band_top_m", "must exceed floor_band_bottom_m >= 0 (" +
                                                           std::to_string(floor_band_top_m) + ", " +
                                                           std::to_string(floor_band_bottom_m) + ")");
+  if (deck_near_half_window_px < 0 || deck_near_half_window_px > 10)
+    throw ValidationError(name + ".deck_near_half_window_px",
+                          "must be in 0..10 (" + std::to_string(deck_near_half_window_px) + ")");
+  for (const auto& [field, near, far] :
+       {std::tuple{"deck_far_edge_rate_block", deck_edge_rate_block, deck_far_edge_rate_block},
+        std::tuple{"deck_far_edge_rate_load", deck_edge_rate_load, deck_far_edge_rate_load},
+        std::tuple{"deck_far_edge_rate_clutter", deck_edge_rate_clutter, deck_far_edge_rate_clutter}})
+    if (!(far > 0.0 && near + far < 1.0))
+      throw ValidationError(name + "." + field, "must be in (0, 1 - the near rate " + FormatNumber(near) + ") (" +
+                                                    FormatNumber(far) + ")");
   for (const auto& [field, rate] : {std::pair{"deck_edge_rate_block", deck_edge_rate_block},
                                     std::pair{"deck_edge_rate_load", deck_edge_rate_load},
                                     std::pair{"deck_edge_rate_clutter", deck_edge_rate_clutter},
@@ -243,9 +257,12 @@ std::vector<ImageEdge> FindEdges(const cv::Mat& bgr, int u_lo, int u_hi, double 
 // The strongest vertical edge of the intensity (G + B) image within u0 +- half columns,
 // over the rows strictly between v_top and v_bottom less a pixel at each end: the mean
 // over those rows of |d/du| (Sobel / 8), the largest over the columns. NaN when the
-// band holds no row or column inside the image.
-double BandEdgeStrength(const cv::Mat& bgr, double u0, double v_top, double v_bottom, int half) {
+// band holds no row or column inside the image. With `near`, also the largest within
+// u0 +- near_half columns (NaN when none of them is inside the image).
+double BandEdgeStrength(const cv::Mat& bgr, double u0, double v_top, double v_bottom, int half, int near_half = 0,
+                        double* near = nullptr) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
+  if (near) *near = nan;
   if (!std::isfinite(u0) || !std::isfinite(v_top) || !std::isfinite(v_bottom)) return nan;
   const int r0 = std::max(1, static_cast<int>(std::ceil(v_top)) + 1);
   const int r1 = std::min(bgr.rows - 2, static_cast<int>(std::floor(v_bottom)) - 1);
@@ -254,12 +271,16 @@ double BandEdgeStrength(const cv::Mat& bgr, double u0, double v_top, double v_bo
   if (r1 < r0 || c1 < c0) return nan;
   const cv::Rect box(c0 - 1, r0 - 1, c1 - c0 + 3, r1 - r0 + 3);
   const cv::Mat dx = IntensityGradientU(bgr, box);
-  double best = 0.0;
+  const int centre = static_cast<int>(std::lround(u0));
+  double best = 0.0, best_near = nan;
   for (int c = 1; c < box.width - 1; ++c) {
     double sum = 0.0;
     for (int r = 1; r < box.height - 1; ++r) sum += dx.at<float>(r, c);
-    best = std::max(best, std::abs(sum) / (8.0 * (box.height - 2)));
+    const double strength = std::abs(sum) / (8.0 * (box.height - 2));
+    best = std::max(best, strength);
+    if (std::abs(c0 - 1 + c - centre) <= near_half) best_near = std::isfinite(best_near) ? std::max(best_near, strength) : strength;
   }
+  if (near) *near = best_near;
   return best;
 }
 
@@ -559,47 +580,76 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   // about the column u_stripe has at the stripe (moved by the image's drift of a vertical
   // edge between the stripe and the band): whether a vertical edge shows there, scored
   // as the log-ratio of its rate under the reading (`rate`: block or load) to its rate
-  // `rc` above clutter; 0 when the band is outside the image.
-  auto band_evidence = [&](const Eigen::Vector2d& p_V, double u_stripe, double h_lo, double h_hi, double rate,
-                           double rc) {
+  // `rc` above clutter; 0 when the band is outside the image. Three outcomes where
+  // near_half is less than the window's half: an edge within near_half columns (rates
+  // `near`), one only further out (`far`), none.
+  struct EdgeRates {
+    double near, far;
+  };
+  auto band_evidence = [&](const Eigen::Vector2d& p_V, double u_stripe, double h_lo, double h_hi, EdgeRates rate,
+                           EdgeRates rc, int near_half, bool far_is_near = false) {
     if (!p_V.allFinite()) return 0.0;
     const auto top = camera_.ProjectAbovePlane(p_V, h_hi), bottom = camera_.ProjectAbovePlane(p_V, h_lo);
     const auto mid = camera_.ProjectAbovePlane(p_V, 0.5 * (h_lo + h_hi)), at = camera_.Project(p_V);
     if (!top || !bottom || !mid || !at) return 0.0;
-    const double strength = BandEdgeStrength(bgr, u_stripe + mid->x() - at->x(), top->y(), bottom->y(),
-                                             options_.band_edge_half_window_px);
+    const int half = options_.band_edge_half_window_px;
+    double near = 0.0;
+    const double strength =
+        BandEdgeStrength(bgr, u_stripe + mid->x() - at->x(), top->y(), bottom->y(), half, near_half, &near);
     if (!std::isfinite(strength)) return 0.0;
-    return strength >= options_.band_edge_min ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
+    if (strength < options_.band_edge_min) return std::log((1.0 - rate.near - rate.far) / (1.0 - rc.near - rc.far));
+    if (near_half >= half || far_is_near || (std::isfinite(near) && near >= options_.band_edge_min))
+      return std::log(rate.near / rc.near);
+    return std::log(rate.far / rc.far);
   };
   // The deck's front board (block top to deck top) and the floor band at a side.
   const double board_lo = pallet_.block_height_m - cp.laser_height_m;
   const double board_hi = board_lo + pallet_.deck_thickness_m;
   const double floor_lo = options_.floor_band_bottom_m - cp.laser_height_m;
   const double floor_hi = options_.floor_band_top_m - cp.laser_height_m;
-  auto deck_evidence = [&](const Eigen::Vector2d& p_V, double u, double rate) {
-    return options_.deck_band_evidence
-               ? band_evidence(p_V, u, board_lo, board_hi, rate, options_.deck_edge_rate_clutter)
-               : 0.0;
+  // The deck's board: an edge at the side's own column, or only beyond it (a neighbour's
+  // side: a load beside a block), or none.
+  const int deck_near = std::min(options_.deck_near_half_window_px, options_.band_edge_half_window_px);
+  const EdgeRates deck_block{options_.deck_edge_rate_block, deck_near < options_.band_edge_half_window_px
+                                                                ? options_.deck_far_edge_rate_block
+                                                                : 0.0};
+  const EdgeRates deck_load{options_.deck_edge_rate_load, deck_near < options_.band_edge_half_window_px
+                                                              ? options_.deck_far_edge_rate_load
+                                                              : 0.0};
+  const EdgeRates deck_clutter{options_.deck_edge_rate_clutter, deck_near < options_.band_edge_half_window_px
+                                                                    ? options_.deck_far_edge_rate_clutter
+                                                                    : 0.0};
+  // Whether segment k's surface runs on past its end (0 left, 1 right): the stripe in
+  // one of the next two columns within range_jump_m of the end's depth (a segment split
+  // by a change of brightness, not at a surface's side). An edge beyond such an end may
+  // be the surface's own side, and is read as one.
+  auto runs_on = [&](int k, int end) {
+    const Segment& sk = det.segments[k];
+    const int i = end == 0 ? sk.first : sk.last, step = end == 0 ? -1 : 1;
+    for (int n = 1; n <= 2; ++n) {
+      const int j = i + n * step;
+      if (j < 0 || j >= static_cast<int>(det.peaks.size())) break;
+      if (std::abs(det.peaks[static_cast<std::size_t>(j)].u_px - det.peaks[static_cast<std::size_t>(i)].u_px) > 2.5)
+        break;
+      const Eigen::Vector2d& q = det.points_V[static_cast<std::size_t>(j)];
+      if (q.allFinite() && std::abs(q.x() - det.points_V[static_cast<std::size_t>(i)].x()) < options_.range_jump_m)
+        return true;
+    }
+    return false;
+  };
+  // Not read at segment k's sides where something hangs over the board above it.
+  auto deck_evidence = [&](int k, int end, const Eigen::Vector2d& p_V, double u, const EdgeRates& rate) {
+    const double cover = det.board_cover_edge[static_cast<std::size_t>(k)];
+    if (!options_.deck_band_evidence || (std::isfinite(cover) && cover >= options_.above_stripe_edge_min)) return 0.0;
+    return band_evidence(p_V, u, board_lo, board_hi, rate, deck_clutter, deck_near,
+                         options_.deck_far_own_where_surface_runs_on && runs_on(k, end));
   };
   auto floor_evidence = [&](const Eigen::Vector2d& p_V, double u, double rate) {
     return options_.floor_band_evidence
-               ? band_evidence(p_V, u, floor_lo, floor_hi, rate, options_.floor_edge_rate_clutter)
+               ? band_evidence(p_V, u, floor_lo, floor_hi, {rate, 0.0}, {options_.floor_edge_rate_clutter, 0.0},
+                               options_.band_edge_half_window_px)
                : 0.0;
   };
-  // Per candidate segment, the evidence of both its ends for its being a load.
-  // The floor band's part is kept apart too: an occluder's end that lies where the block
-  // it hides has a side shows that side below the load's bottom, as a block's (below).
-  std::vector<double> load_band_evidence(det.segments.size(), 0.0);
-  std::vector<std::array<double, 2>> load_floor_evidence(det.segments.size(), {0.0, 0.0});
-  for (int k : cand) {
-    const Segment& sk = det.segments[k];
-    int end = 0;
-    for (const auto& [i, u] : {std::pair{sk.first, sk.u_left_px}, std::pair{sk.last, sk.u_right_px}}) {
-      load_floor_evidence[k][end++] = floor_evidence(det.points_V[i], u, options_.floor_edge_rate_load);
-      load_band_evidence[k] += deck_evidence(det.points_V[i], u, options_.deck_edge_rate_load) +
-                               load_floor_evidence[k][end - 1];
-    }
-  }
   // Per candidate segment, its appearance (PerceptionOptions::appearance_evidence).
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
   struct Appearance {
@@ -737,6 +787,27 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
             det.segments[k], pallet_.block_height_m + pallet_.deck_thickness_m + options_.above_stripe_margin_m -
                                  cp.laser_height_m,
             false);
+    det.board_cover_edge.assign(det.segments.size(), kNaN);
+    if (options_.deck_band_evidence && options_.board_seen_check)
+      for (int k : cand)
+        det.board_cover_edge[static_cast<std::size_t>(k)] = band_edge(
+            det.segments[k], pallet_.block_height_m + pallet_.deck_thickness_m - options_.board_cover_margin_m -
+                                 cp.laser_height_m,
+            false);
+  }
+  // Per candidate segment, the evidence of both its ends for its being a load.
+  // The floor band's part is kept apart too: an occluder's end that lies where the block
+  // it hides has a side shows that side below the load's bottom, as a block's (below).
+  std::vector<double> load_band_evidence(det.segments.size(), 0.0);
+  std::vector<std::array<double, 2>> load_floor_evidence(det.segments.size(), {0.0, 0.0});
+  for (int k : cand) {
+    const Segment& sk = det.segments[k];
+    int end = 0;
+    for (const auto& [i, u] : {std::pair{sk.first, sk.u_left_px}, std::pair{sk.last, sk.u_right_px}}) {
+      load_floor_evidence[k][end++] = floor_evidence(det.points_V[i], u, options_.floor_edge_rate_load);
+      load_band_evidence[k] += deck_evidence(k, end - 1, det.points_V[i], u, deck_load) +
+                               load_floor_evidence[k][end - 1];
+    }
   }
   // Per candidate segment, the background step across its stripe
   // (PerceptionOptions::background_step_exclusion).
@@ -1019,10 +1090,10 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const Eigen::Vector2d p_V = c.fit.X_VP.TransformPoint({0.0, y});
         const auto at = camera_.Project(p_V);
         if (!at) continue;
-        const double u_end =
-            std::abs(sj.u_left_px - at->x()) < std::abs(sj.u_right_px - at->x()) ? sj.u_left_px : sj.u_right_px;
+        const bool left = std::abs(sj.u_left_px - at->x()) < std::abs(sj.u_right_px - at->x());
+        const double u_end = left ? sj.u_left_px : sj.u_right_px;
         if (std::abs(y) <= 0.5 * pallet_.width_m - 0.01)
-          t.deck += deck_evidence(p_V, u_end, options_.deck_edge_rate_block);
+          t.deck += deck_evidence(c.hypothesis.segment_of_block[j], left ? 0 : 1, p_V, u_end, deck_block);
         t.floor += floor_evidence(p_V, u_end, options_.floor_edge_rate_block);
       }
       t.below += below_evidence(c.hypothesis.segment_of_block[j], options_.below_edge_rate_block);
@@ -1068,8 +1139,11 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const double sd = std::sqrt(l.var_x + (J * c.fit.covariance * J.transpose())(0, 0));
         if (p_P.x() > 3.0 * sd + options_.coplanar_sigma_m || p_P.x() < -options_.occluder_depth_span_m) continue;
         const double ra = std::atan(l.slope) + c.fit.X_VP.theta;
+        // Parallel to the front within the segment line's, the slack's and the pose's
+        // heading std (a hypothesis of one block has its heading from that block alone).
         const double sa = std::sqrt(l.var_slope / std::pow(1.0 + l.slope * l.slope, 2) +
-                                    options_.parallel_sigma_rad * options_.parallel_sigma_rad);
+                                    options_.parallel_sigma_rad * options_.parallel_sigma_rad +
+                                    std::max(0.0, c.fit.covariance(2, 2)));
         if (std::abs(ra) > options_.gate_sigmas * sa) continue;
         double gain = -std::log(options_.occluder_depth_span_m) - std::log(sk.width_m + b.width_m) +
                       log_normal(ra, sa) - log_place_clutter + load_band_evidence[k];

@@ -377,6 +377,16 @@ struct ClutterFrame {
     prior.mean = truth.Vector();
     prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
   }
+  // A frame of `palletdock accuracy --scenes N`: scene and camera seeded alike, the
+  // prior's mean as that command drew it about the truth.
+  ClutterFrame(std::uint64_t scene_seed, std::uint64_t render_seed, const Pose2& truth, const Pose2& prior_mean)
+      : scenario(Load("clutter")),
+        scene(scenario, scene_seed),
+        renderer(scene, sim::DrawTrueCamera(scenario.camera, scenario.sensor_noise, scene_seed), scenario.render),
+        frame(renderer.Render(truth, render_seed)) {
+    prior.mean = prior_mean.Vector();
+    prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
+  }
   static Scenario Load(const std::string& name) {
     Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/" + name + ".json");
     s.sensor_noise.calibration_error = false;
@@ -394,13 +404,13 @@ struct ClutterFrame {
 // off by more than min_dx_m in x (the case the option guards against). True: each
 // block taken gets its own segment, and with every_block_in_view no block in view is
 // left out.
-void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOptions& with,
+void ExpectOptionMendsClutterFrame(const ClutterFrame& c, const PerceptionOptions& with,
                                    const PerceptionOptions& without, double min_dx_m,
-                                   bool every_block_in_view = false, const std::string& scenario = "clutter") {
+                                   bool every_block_in_view = false) {
   auto is_true = [&](const PoseHypothesis& h, const PerceptionDetails& d, const sim::FrameTruth& t) {
     return mission::TrueAssociation(h, d, t, /*allow_missed_blocks=*/!every_block_in_view);
   };
-  const ClutterFrame c(k, truth, scenario);
+  const Pose2& truth = c.frame.truth.X_VP;
   const Scenario& s = c.scenario;
   const sim::RenderedFrame& f = c.frame;
   const Gaussian3& prior = c.prior;
@@ -420,6 +430,12 @@ void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOp
       }
     }
   }
+}
+
+void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOptions& with,
+                                   const PerceptionOptions& without, double min_dx_m,
+                                   bool every_block_in_view = false, const std::string& scenario = "clutter") {
+  ExpectOptionMendsClutterFrame(ClutterFrame(k, truth, scenario), with, without, min_dx_m, every_block_in_view);
 }
 
 // Boxes hang before the left and middle blocks; without the occluder explanation the box
@@ -537,6 +553,9 @@ TEST(RenderedFrames, LoadsBottomEdgeBelowTheStripeTellsItFromABlock) {
   PerceptionOptions with;
   with.peaks.two_surface_min = 0.0;  // the two-surface peaks mend this frame too
   with.above_stripe_evidence = false;  // and so does the box's face above the stripe
+  with.deck_near_half_window_px = with.band_edge_half_window_px;  // and so does the board read near the side
+  with.deck_edge_rate_block = 0.05;
+  with.deck_edge_rate_clutter = 0.75;
   PerceptionOptions without = with;
   without.below_stripe_evidence = false;
   ExpectOptionMendsClutterFrame(197, {1.7693777220702138, 0.11985568159808177, 8.2557870648042737 * kDeg}, with,
@@ -574,6 +593,80 @@ TEST(RenderedFrames, LoadsFaceRunningOnOverTheDeckTellsItFromABlock) {
       EXPECT_GE(edge, without.above_stripe_edge_min) << "block " << j;
     }
   }
+}
+
+// Frames 12 and 36 of `palletdock accuracy --scenario scenarios/clutter.json --frames 40
+// --scenes 40` at 3.5 m: loads hide the outer blocks and only the middle block is in
+// view. With `with` its reading is the best (it ranks above "none of them"); with
+// `without` "none" ranks first, which counts as misassociated with a block in view.
+void ExpectMiddleBlockAloneIsRead(const ClutterFrame& c, const PerceptionOptions& with,
+                                  const PerceptionOptions& without) {
+  EXPECT_FALSE(mission::FaceInView(0, c.frame.truth));
+  EXPECT_TRUE(mission::FaceInView(1, c.frame.truth));
+  EXPECT_FALSE(mission::FaceInView(2, c.frame.truth));
+  for (const bool on : {true, false}) {
+    SCOPED_TRACE(on ? "with" : "without");
+    const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise, on ? with : without);
+    PerceptionDetails d;
+    const Observation o = perception.Process(c.frame.image, c.prior, &d);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    EXPECT_TRUE(mission::TrueAssociation(o.hypotheses.front(), d, c.frame.truth)) << o.hypotheses.front().label;
+    EXPECT_EQ(mission::NoneRanksFirst(o), !on) << o.message;
+    EXPECT_EQ(mission::BestReadingIsTrue(o, d, c.frame.truth), on) << o.message;
+    if (on) {
+      EXPECT_LT(Nees(o.hypotheses.front(), c.frame.truth.X_VP), 16.3 * 1.25 * 1.25);
+    }
+  }
+}
+
+// Frame 12: the load in the slot right of the middle block hangs over the deck's board,
+// its side 4.5 px (11 mm) outside the block's. Read as found anywhere within 4 px of the
+// side, that edge was the block's own and cost it 2.7 nats; an edge only beyond 2 px is
+// a neighbour's, about as likely beside a block as beside clutter.
+TEST(RenderedFrames, NeighboursSidesOverTheBoardAreNotTheBlocksOwn) {
+  const ClutterFrame c(1201005, 100500012, {3.502913693081938, 0.0016521589458210525, -0.0003288981933049815},
+                       {3.556588412039253, 0.010173335518650378, 0.019029867859643421});
+  PerceptionOptions with;
+  PerceptionOptions without = with;  // found or not within the whole window, as before
+  without.deck_near_half_window_px = without.band_edge_half_window_px;
+  without.deck_edge_rate_block = 0.05;
+  without.deck_edge_rate_clutter = 0.75;
+  ExpectMiddleBlockAloneIsRead(c, with, without);
+}
+
+// Frame 36: a load standing on the deck over the middle block hangs down in front of the
+// board, its sides within 2 px of the block's. The board is not seen there: the face
+// above the stripe shows the load's bottom edge under the board's top, and the band at
+// the block's sides is not read.
+TEST(RenderedFrames, BoardCoveredOverABlockIsNotRead) {
+  const ClutterFrame c(3601005, 100500036, {3.4981554505976025, -0.0004945291998940211, -0.002376922416900957},
+                       {3.5427508566197443, 0.014425002337796523, 0.012571300413784705});
+  PerceptionOptions with;
+  PerceptionOptions without = with;
+  without.board_seen_check = false;
+  ExpectMiddleBlockAloneIsRead(c, with, without);
+  PerceptionDetails d;
+  const Observation o =
+      Perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise).Process(c.frame.image, c.prior, &d);
+  ASSERT_TRUE(o.HasPose()) << o.message;
+  const int k = o.hypotheses.front().segment_of_block[1];
+  ASSERT_GE(k, 0) << o.hypotheses.front().label;
+  EXPECT_GE(d.board_cover_edge[static_cast<std::size_t>(k)], with.above_stripe_edge_min);
+}
+
+// Frame 6 of the same command at 3.5 m with one scene per range (`--frames 40`): a box
+// hangs across the laser plane before the hidden middle block, within millimetres of its
+// place. Its stripe is split 4-5 px inside its right side, where the stripe's amplitude
+// falls from about 200 to 130, so the box's own side over the board lies beyond the
+// near window of the segment's end. The stripe runs on at the box's depth past that end,
+// and the edge is read as the segment's own: the outer two blocks alone are the answer.
+TEST(RenderedFrames, EdgePastASplitSegmentsEndIsItsOwnSide) {
+  const ClutterFrame c(1005, 100500006, {3.5014983386661775, -0.002631744910126002, -0.0033051057450988581},
+                       {3.5527003371634622, -0.032667685592063254, 0.0060065339651818352});
+  PerceptionOptions with;
+  PerceptionOptions without = with;
+  without.deck_far_own_where_surface_runs_on = false;
+  ExpectOptionMendsClutterFrame(c, with, without, -1.0);
 }
 
 // At 1.37 m a load box hangs over the middle block with its bottom edge just above the

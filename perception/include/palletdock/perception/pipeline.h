@@ -157,10 +157,29 @@ struct PerceptionOptions {
   /// block's inner side it shows no vertical edge, above a load hanging in front of the
   /// pallet its sides' edges. A block's side at the board's end (the outer blocks' outer
   /// sides) carries no such evidence and is skipped.
+  /// An edge within deck_near_half_window_px of the side's column is the side's own
+  /// (rates deck_edge_rate_*); one only further out, within band_edge_half_window_px, a
+  /// neighbour's side, such as a load's beside a block (rates deck_far_edge_rate_*).
+  /// A near window as wide as the whole makes it the two outcomes, found or not.
   bool deck_band_evidence{true};
-  double deck_edge_rate_block{0.05};
+  int deck_near_half_window_px{2};
+  double deck_edge_rate_block{0.04};
   double deck_edge_rate_load{0.9};
-  double deck_edge_rate_clutter{0.75};
+  double deck_edge_rate_clutter{0.7};
+  double deck_far_edge_rate_block{0.04};
+  double deck_far_edge_rate_load{0.015};
+  double deck_far_edge_rate_clutter{0.03};
+  /// An edge beyond the near window is read as the side's own where the segment's
+  /// surface runs on past its end (the stripe within range_jump_m of its depth in one of
+  /// the next two columns): the segment was split there, not ended at a side.
+  bool deck_far_own_where_surface_runs_on{true};
+  /// The board is read only where it is seen: where a horizontal edge (at
+  /// above_stripe_edge_min) shows over a segment's middle half between the stripe and
+  /// board_cover_margin_m under the deck's top, something hangs over the board above
+  /// the segment (a load's bottom), and the band at its sides shows that object's sides:
+  /// no deck evidence is read there.
+  bool board_seen_check{true};
+  double board_cover_margin_m{0.008};
   /// The floor band (floor_band_bottom_m to floor_band_top_m above the floor, below any
   /// hanging load's bottom): a block's sides reach the floor, a load's do not.
   bool floor_band_evidence{true};
@@ -293,6 +312,10 @@ struct PerceptionDetails {
   /// Per segment, the strongest horizontal edge of the face from above the stripe to
   /// just over the deck's top (PerceptionOptions::above_stripe_evidence); NaN where not read.
   std::vector<double> above_stripe_edge{};
+  /// Per segment, the strongest horizontal edge of the face from above the stripe to
+  /// board_cover_margin_m under the deck's top (PerceptionOptions::board_seen_check);
+  /// NaN where not read.
+  std::vector<double> board_cover_edge{};
   /// Per segment, the median |background step| across its stripe (DN of G + B;
   /// PerceptionOptions::background_step_exclusion); NaN where not read.
   std::vector<double> background_step{};
