@@ -318,6 +318,10 @@ void Estimator::Miss(const std::string& why, State* s) const {
 }
 
 void Estimator::Initialise(const Observation& o, const std::vector<double>& log_p, State* s) const {
+  // Normalised in the log domain: at a restart the hypotheses' log-densities under the
+  // track can all lie hundreds of nats down, where exp() underflows to 0.
+  const double lse = LogSumExp(std::vector<double>(log_p.begin(), log_p.begin() + static_cast<std::ptrdiff_t>(
+                                                                                       o.hypotheses.size())));
   GaussianMixture mixture;
   std::vector<ConsiderCross> cross;
   for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
@@ -329,7 +333,8 @@ void Estimator::Initialise(const Observation& o, const std::vector<double>& log_
     // no cross), P_xb = -B (b the posture's common error, B its part of R).
     const Eigen::Matrix3d B = PostureB(o, s);
     Gaussian3 g{z, Symmetric(FrameCovariance(OwnCovariance(h, S), B) + S_sigma * S.transpose())};
-    mixture.components.push_back({std::exp(log_p[j]), g, ChildLabel("", h.label, j)});
+    const double w = std::isfinite(lse) ? std::exp(log_p[j] - lse) : 1.0;  // none finite: alike
+    mixture.components.push_back({w, g, ChildLabel("", h.label, j)});
     s->posture_s.emplace_back(mixture.components.back().label, S);
     ConsiderCross cr = ConsiderCross::Zero();
     if (options_.systematic == SystematicNoise::kConsider) cr.leftCols<kConsiderParameters>() = -S_sigma;

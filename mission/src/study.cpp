@@ -8,6 +8,8 @@
 #include <mutex>
 #include <set>
 #include <sstream>
+#include <stdexcept>
+#include <string>
 #include <thread>
 
 #include <opencv2/imgcodecs.hpp>
@@ -109,6 +111,16 @@ StudyResult RunStudy(const Scenario& scenario, const StudyOptions& options, cons
         TrialRecord& rec = result.records[static_cast<std::size_t>(i)];
         rec = {trial,    mo.policy, r.outcome,  r.final_error,   r.stops,
                r.backups, r.reacquisitions, r.time_s, r.path_m, r.first_predicted_failure};
+      } catch (const std::exception& e) {
+        // Named by the trial's seed and policy, so that `palletdock demo --seed S
+        // --policy P` replays it.
+        std::lock_guard<std::mutex> lock(mutex);
+        if (!error)
+          error = std::make_exception_ptr(std::runtime_error(
+              "trial seed " + std::to_string(options.seed + static_cast<std::uint64_t>(trial)) + ", policy " +
+              mo.policy + ": " + e.what()));
+        next = total;
+        return;
       } catch (...) {
         std::lock_guard<std::mutex> lock(mutex);
         if (!error) error = std::current_exception();

@@ -3,13 +3,13 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <array>
-#include <tuple>
 #include <chrono>
 #include <cmath>
 #include <functional>
 #include <limits>
 #include <numbers>
 #include <numeric>
+#include <tuple>
 #include <opencv2/imgproc.hpp>
 
 namespace palletdock::perception {
@@ -278,7 +278,8 @@ double BandEdgeStrength(const cv::Mat& bgr, double u0, double v_top, double v_bo
     for (int r = 1; r < box.height - 1; ++r) sum += dx.at<float>(r, c);
     const double strength = std::abs(sum) / (8.0 * (box.height - 2));
     best = std::max(best, strength);
-    if (std::abs(c0 - 1 + c - centre) <= near_half) best_near = std::isfinite(best_near) ? std::max(best_near, strength) : strength;
+    if (std::abs(c0 - 1 + c - centre) <= near_half)
+      best_near = std::isfinite(best_near) ? std::max(best_near, strength) : strength;
   }
   if (near) *near = best_near;
   return best;

@@ -298,6 +298,22 @@ void ExpectRestartedOnto(const Estimator& est, const TwoPostures& r, const std::
   EXPECT_GT(got, min);
 }
 
+// A restart onto readings thousands of nats down under the track (a track of 0.1 mm,
+// readings of 1 mm a block spacing off): their weights are normalised in the log
+// domain, where exp() of each alone underflows to 0 (paper study trial seed 109 of
+// `reaim` stopped on the NaN weights that gave).
+TEST(Association, RestartFarFromTheTrackKeepsFiniteWeights) {
+  Estimator est(KeepEveryComponent(), Gaussian3{{3.0, 0.0, 0.0}, Eigen::Vector3d(1e-8, 1e-8, 1e-8).asDiagonal()});
+  const Eigen::Matrix3d R = Eigen::Matrix3d::Identity() * 1e-6;
+  const TwoPostures r = UpdateAtTwoPostures(&est, 1e-12, [&](const Gaussian3& track) {
+    return std::vector<PoseHypothesis>{{{track.mean.x(), 0.35, 0.0}, R, 0.0, "R-M-L", {}},
+                                       {{track.mean.x(), 0.36, 0.0}, R, -1.0, "M-L-x", {}}};
+  });
+  ExpectRestartedOnto(est, r, "R-M-L", 0, 100.0, 0.5);
+  for (const MixtureComponent& c : est.belief().mixture.components) EXPECT_TRUE(std::isfinite(c.weight)) << c.label;
+  EXPECT_NO_THROW(est.belief().mixture.Validate("belief"));
+}
+
 // A restart after frames gated out at two postures weighs each hypothesis by its own
 // log-likelihood and by its density under the track with its std multiplied by
 // reinitialise_prior_inflation (10): a reading 8 cm from a track of 1 cm std is taken

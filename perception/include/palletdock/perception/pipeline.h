@@ -34,8 +34,9 @@
 ///   instead of as clutter
 /// + log_missed_bevel per block side whose only edge is the flat face's end
 /// + log_missing_edge per assigned block side without an image edge
-/// + per assigned block's inner side, log P(deck edge found or not | block) - log P(. |
-///   clutter), per assigned block's side the same for the floor band, and per
+/// + per assigned block's inner side, log P(deck edge at the side, only beyond it, or
+///   none | block) - log P(. | clutter) (not read where a load covers the board over the
+///   segment), per assigned block's side found or not for the floor band, and per
 ///   occluder's side both with P(. | load) (deck_band_evidence, floor_band_evidence)
 /// + with two or more assigned segments, their appearance: each one's reflectance and
 ///   face colour against the medoid segment's (appearance_evidence).
