@@ -32,6 +32,12 @@ std::string BlockName(int j, int n) {
 
 }  // namespace
 
+double FrontViewAngleRad(const Pose2& X_VP, double block_center_y_m, const Eigen::Vector2d& camera_V) {
+  const Eigen::Vector2d centre = X_VP.TransformPoint({0.0, block_center_y_m});
+  const Eigen::Vector2d normal(-std::cos(X_VP.theta), -std::sin(X_VP.theta));
+  return std::acos(std::clamp(normal.dot((camera_V - centre).normalized()), -1.0, 1.0));
+}
+
 FrontLine FitFrontLine(const std::vector<Eigen::Vector2d>& p, const std::vector<Eigen::Matrix2d>& cov) {
   FrontLine out;
   if (p.size() < 2 || cov.size() != p.size()) return out;
@@ -66,6 +72,9 @@ void PerceptionOptions::Validate(const std::string& name) const {
   positive("max_segment_m", max_segment_m);
   positive("width_sigma_m", width_sigma_m);
   positive("width_sigma_px", width_sigma_px);
+  if (!std::isfinite(width_wear_sigma_m) || width_wear_sigma_m >= 0.02)
+    throw ValidationError(name + ".width_wear_sigma_m",
+                          "must be negative (the pallet's) or in [0, 0.02) (" + std::to_string(width_wear_sigma_m) + ")");
   positive("spacing_sigma_m", spacing_sigma_m);
   positive("gate_sigmas", gate_sigmas);
   positive("ambiguity_nats", ambiguity_nats);
@@ -168,6 +177,9 @@ void PerceptionOptions::Validate(const std::string& name) const {
   if (!std::isfinite(log_missed_bevel) || log_missed_bevel > 0.0)
     throw ValidationError(name + ".log_missed_bevel",
                           "must be a log-probability <= 0 (" + std::to_string(log_missed_bevel) + ")");
+  if (!(max_view_angle_rad > 0.0 && max_view_angle_rad <= 0.5 * std::numbers::pi))
+    throw ValidationError(name + ".max_view_angle_rad",
+                          "must be in (0, pi/2] (" + std::to_string(max_view_angle_rad) + ")");
   if (max_hypotheses < 1 || max_hypotheses > 100)
     throw ValidationError(name + ".max_hypotheses", "must be in 1..100 (" + std::to_string(max_hypotheses) + ")");
   if (red_gain != peaks.red_gain)
@@ -293,6 +305,8 @@ struct Assignment {
   std::vector<int> segment_of_block;  // index into segments or -1
   double prescore{0.0};
   double geometry{0.0};  // the width, spacing and coplanarity terms (log-likelihood)
+  // With two or more blocks, the assigned segments' common front line x = a + b y.
+  std::optional<Eigen::Vector2d> front_ab;
 };
 
 struct Candidate {
@@ -909,7 +923,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   // false when a segment's standardised residual is beyond the gate. Jointly, so that a
   // third block is held to the direction that the outer two fix over their whole
   // spacing, not to what its neighbour's short line allows.
-  auto coplanar = [&](const std::vector<int>& seg_of_block, double& geometry) {
+  auto coplanar = [&](const std::vector<int>& seg_of_block, double& geometry, std::optional<Eigen::Vector2d>& ab_out) {
     std::vector<const SegmentLine*> ls;
     for (int k : seg_of_block)
       if (k >= 0) ls.push_back(&seg_lines[k]);
@@ -937,6 +951,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       if (Sr(i, i) > 0.0 && std::abs(r(i)) > options_.gate_sigmas * std::sqrt(Sr(i, i))) return false;
     const double chi2 = r.dot(Wi * r);
     geometry += -0.5 * chi2 - 0.5 * log_det_obs + 0.5 * std::log(std::pow(2.0 * std::numbers::pi, 2) * P.determinant());
+    ab_out = ab;
     return true;
   };
   std::vector<Assignment> assignments;
@@ -955,11 +970,15 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const Block& bj = pallet_.front_blocks[j];
         const double lo = bj.width_m - 2.0 * bj.bevel_m, hi = bj.width_m;
         // The width's std: the block's own variation, and the ends' pixel footprint.
+        // The pallet's wear moves the width and each bevel by its std: the full width by
+        // one, the flat face by three in quadrature.
         const double sw = std::hypot(options_.width_sigma_m, options_.width_sigma_px * s.depth_m / cp.focal_px);
-        const double rw = (s.width_m < lo ? s.width_m - lo : (s.width_m > hi ? s.width_m - hi : 0.0)) / sw;
+        const double wear = options_.width_wear_sigma_m < 0.0 ? pallet_.wear_sigma_m : options_.width_wear_sigma_m;
+        const double s_lo = std::sqrt(sw * sw + 3.0 * wear * wear), s_hi = std::hypot(sw, wear);
+        const double rw = s.width_m < lo ? (s.width_m - lo) / s_lo : (s.width_m > hi ? (s.width_m - hi) / s_hi : 0.0);
         if (std::abs(rw) > options_.gate_sigmas) return;
-        a.geometry +=
-            -0.5 * rw * rw - std::log(hi - lo + std::sqrt(2.0 * std::numbers::pi) * sw) - log_width_clutter;
+        a.geometry += -0.5 * rw * rw -
+                      std::log(hi - lo + 0.5 * std::sqrt(2.0 * std::numbers::pi) * (s_lo + s_hi)) - log_width_clutter;
         if (prev >= 0) {
           // Placed as a block beside its neighbour instead of anywhere: the spacing of the
           // midpoints (the offsets and directions are scored jointly below).
@@ -973,7 +992,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         prev = j;
       }
       if (assigned == 0) return;
-      if (assigned >= 2 && !coplanar(current, a.geometry)) return;
+      if (assigned >= 2 && !coplanar(current, a.geometry, a.front_ab)) return;
       a.prescore = a.geometry + (n_blocks - assigned) * options_.log_hidden;
       assignments.push_back(a);
       return;
@@ -1378,8 +1397,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     c.geometry = a.geometry;
     c.hypothesis.segment_of_block = a.segment_of_block;
     c.samples = flat_samples(a.segment_of_block, nullptr);
-    // The starting pose: the weighted front line of the assigned samples, the lateral
-    // position from the assigned segments' midpoints.
+    // The starting pose: the direction of the assigned segments' common front line where
+    // two or more blocks are assigned (fixed over their spacing), else the weighted front
+    // line of the assigned samples; the lateral position from the segments' midpoints.
     std::vector<Eigen::Vector2d> pts;
     std::vector<Eigen::Matrix2d> covs;
     for (const StripeSample& s : c.samples) {
@@ -1388,7 +1408,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       covs.push_back(camera_.PointCovariance({s.u_px, s.v_px}, 0.0, noise_.RowSigmaPx(camera_.OpticalDepth(*q))));
     }
     const FrontLine fl = FitFrontLine(pts, covs);
-    const double theta = fl.valid ? fl.theta_rad : 0.0;
+    const bool joint = a.front_ab.has_value() && options_.start_heading_from_segment_lines;
+    const double theta = joint ? -std::atan((*a.front_ab)(1)) : (fl.valid ? fl.theta_rad : 0.0);
     const Eigen::Vector2d e_y(-std::sin(theta), std::cos(theta));
     Eigen::Vector2d origin = Eigen::Vector2d::Zero();
     int n = 0;
@@ -1479,6 +1500,19 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     if (c.fit.status != FrontFitStatus::kOk) {
       failures.push_back(label(a.segment_of_block, c.edges) + ": " + c.fit.message);
       continue;
+    }
+    {
+      double worst = 0.0;
+      for (int j = 0; j < n_blocks; ++j)
+        if (a.segment_of_block[j] >= 0)
+          worst = std::max(worst, FrontViewAngleRad(c.fit.X_VP, pallet_.front_blocks[j].center_y_m,
+                                                    {cp.mount_x_m, cp.mount_y_m}));
+      if (worst > options_.max_view_angle_rad) {
+        failures.push_back(label(a.segment_of_block, c.edges) + ": the fitted front is turned " +
+                           std::to_string(worst * 180.0 / std::numbers::pi) +
+                           " deg from the line of sight (max_view_angle_rad)");
+        continue;
+      }
     }
     c.hypothesis.label = label(a.segment_of_block, c.edges);
     c.hypothesis.log_likelihood = log_likelihood(c);

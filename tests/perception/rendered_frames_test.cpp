@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <limits>
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
@@ -387,6 +389,10 @@ struct ClutterFrame {
     prior.mean = prior_mean.Vector();
     prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
   }
+  // The frame read with options o.
+  Observation Read(const PerceptionOptions& o, PerceptionDetails* d) const {
+    return Perception(scenario.camera, scenario.pallet, scenario.sensor_noise, o).Process(frame.image, prior, d);
+  }
   static Scenario Load(const std::string& name) {
     Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/" + name + ".json");
     s.sensor_noise.calibration_error = false;
@@ -556,6 +562,7 @@ TEST(RenderedFrames, LoadsBottomEdgeBelowTheStripeTellsItFromABlock) {
   with.deck_near_half_window_px = with.band_edge_half_window_px;  // and so does the board read near the side
   with.deck_edge_rate_block = 0.05;
   with.deck_edge_rate_clutter = 0.75;
+  with.width_wear_sigma_m = 0.0;  // and so does the wear in the width's sigma
   PerceptionOptions without = with;
   without.below_stripe_evidence = false;
   ExpectOptionMendsClutterFrame(197, {1.7693777220702138, 0.11985568159808177, 8.2557870648042737 * kDeg}, with,
@@ -667,6 +674,98 @@ TEST(RenderedFrames, EdgePastASplitSegmentsEndIsItsOwnSide) {
   PerceptionOptions without = with;
   without.deck_far_own_where_surface_runs_on = false;
   ExpectOptionMendsClutterFrame(c, with, without, -1.0);
+}
+
+// Frame 17 at 2 m of `palletdock accuracy --scenario scenarios/clutter.json --frames 40
+// --scenes 40`: the middle block is worn, its bevels 20-25 mm where nominal is 10, and its
+// stripe splits at them into a flat face 0.100 m wide, 25 mm under the nominal 0.125.
+// With the pallet's wear (4 mm on the width and on each bevel) in the width's std the
+// flat face is still the middle block's; without, it is gated out and the right block
+// alone is read.
+TEST(RenderedFrames, WornBlocksFlatFaceIsStillItsBlocks) {
+  const ClutterFrame c(1701002, 100200017, {1.9987848109808706, -0.0013007419718080915, -0.0012135965532479897},
+                       {2.0148094063889146, 0.051817065800244366, 0.030543368371424722});
+  PerceptionOptions with;
+  PerceptionOptions without = with;
+  without.width_wear_sigma_m = 0.0;
+  ExpectOptionMendsClutterFrame(c, with, without, -1.0, /*every_block_in_view=*/true);
+}
+
+// Frame 30 at 2.5 m: a load hides the middle block; the outer blocks are worn, their flat
+// faces 43 columns wide (75 mm against the nominal 80), the right one split from a wide
+// bevel. Trimmed by a bevel and the wear's margin at each end (16 px at 2.5 m), each
+// keeps a short stripe, and the fit of both started from the front line through those:
+// it ended 32 mrad off, and the load before the middle block, read as it, ranked first.
+// Started from the two segments' common front line, fixed over the blocks' 0.70 m, the
+// fit ends 7 mrad off and the outer blocks are the best reading.
+TEST(RenderedFrames, TwoBlocksFitStartsFromTheirCommonFrontLine) {
+  const ClutterFrame c(3001003, 100300030, {2.5029788374222557, -0.0024494260530818135, 0.0059276723691034181},
+                       {2.5369768070305119, 0.0290203793887885, 0.015525949395074172});
+  PerceptionOptions with;
+  PerceptionOptions without = with;
+  without.start_heading_from_segment_lines = false;
+  ExpectOptionMendsClutterFrame(c, with, without, -1.0, /*every_block_in_view=*/true);
+}
+
+// Frame 6 at 4 m: loads hide the middle and right blocks. The left block alone, the true
+// reading, is the ninth by its geometry's score: with 8 fitted hypotheses it is not
+// offered, with 12 it is (3 nats under the best).
+TEST(RenderedFrames, TwelveHypothesesOfferTheLoneBlock) {
+  const ClutterFrame c(601006, 100600006, {3.9991662286650413, -0.0025315859284066101, 0.0037638348984695468},
+                       {3.9962989124017083, -0.010882705669383767, 0.013884454509287991});
+  for (const int n : {12, 8}) {
+    PerceptionOptions o;
+    o.max_hypotheses = n;
+    PerceptionDetails d;
+    const Observation obs = c.Read(o, &d);
+    ASSERT_TRUE(obs.HasPose()) << obs.message;
+    const bool offered = std::any_of(obs.hypotheses.begin(), obs.hypotheses.end(), [&](const PoseHypothesis& h) {
+      return mission::TrueAssociation(h, d, c.frame.truth);
+    });
+    EXPECT_EQ(offered, n == 12) << n << " hypotheses: " << obs.message;
+  }
+}
+
+// The view angle is the front's turn plus the block's bearing from the camera.
+TEST(RenderedFrames, FrontViewAngleIsTheTurnFromTheLineOfSight) {
+  const Eigen::Vector2d camera(0.1, 0.0);
+  EXPECT_NEAR(FrontViewAngleRad({2.1, 0.0, 0.0}, 0.0, camera), 0.0, 1e-12);
+  EXPECT_NEAR(FrontViewAngleRad({2.1, 0.0, 0.3}, 0.0, camera), 0.3, 1e-12);
+  EXPECT_NEAR(FrontViewAngleRad({2.1, 0.0, -0.3}, 0.0, camera), 0.3, 1e-12);
+  // The right block at y = -0.35 m, 2 m ahead: its line of sight is atan(0.35 / 2) off
+  // the front's normal when the front faces straight back, and that less a turn towards it.
+  EXPECT_NEAR(FrontViewAngleRad({2.1, 0.0, 0.0}, -0.35, camera), std::atan(0.35 / 2.0), 1e-12);
+  EXPECT_NEAR(FrontViewAngleRad({2.1, 0.0, -0.1}, -0.35, camera),
+              std::abs(std::atan2(0.35 * std::cos(0.1), 2.0 + 0.35 * std::sin(-0.1)) - 0.1), 1e-12);
+  EXPECT_NEAR(FrontViewAngleRad({2.1, 0.0, 1.6}, 0.0, camera), 1.6, 1e-12);
+}
+
+// Frame 46 at 3.5 m of the same command with 200 layouts (`--frames 200 --scenes 200`):
+// the right block's segment read alone as the left or the right block fits a front
+// turned 1.5 rad, 86 degrees from the line of sight, which no block-wide stripe could
+// show. Such readings are not offered, and the true reading stays the best.
+TEST(RenderedFrames, FrontTurnedFromTheCameraIsNotAReading) {
+  const ClutterFrame c(4601005, 100500046, {3.5022441163688995, 0.00099609131079647466, 0.00024792857495096923},
+                       {3.5109618336436181, 0.0071014296754392274, 0.0037785641740000499});
+  const Eigen::Vector2d camera(c.scenario.camera.mount_x_m, c.scenario.camera.mount_y_m);
+  for (const double max_angle : {PerceptionOptions{}.max_view_angle_rad, 0.5 * std::numbers::pi}) {
+    PerceptionOptions o;
+    o.max_view_angle_rad = max_angle;
+    PerceptionDetails d;
+    const Observation obs = c.Read(o, &d);
+    ASSERT_TRUE(obs.HasPose()) << obs.message;
+    EXPECT_TRUE(mission::BestReadingIsTrue(obs, d, c.frame.truth)) << obs.message;
+    double worst = 0.0;
+    for (const PoseHypothesis& h : obs.hypotheses)
+      for (int j = 0; j < 3; ++j)
+        if (h.segment_of_block[static_cast<std::size_t>(j)] >= 0)
+          worst = std::max(worst, FrontViewAngleRad(h.X_VP, c.scenario.pallet.front_blocks[j].center_y_m, camera));
+    if (max_angle < 1.5) {
+      EXPECT_LE(worst, max_angle) << obs.message;
+    } else {
+      EXPECT_GT(worst, PerceptionOptions{}.max_view_angle_rad) << obs.message;
+    }
+  }
 }
 
 // At 1.37 m a load box hangs over the middle block with its bottom edge just above the

@@ -73,6 +73,11 @@ struct FrontLine {
 };
 FrontLine FitFrontLine(const std::vector<Eigen::Vector2d>& points_V, const std::vector<Eigen::Matrix2d>& covariances);
 
+/// The angle between the pallet's front normal (towards the vehicle) and the line of
+/// sight from the camera at camera_V to the front block centred at block_center_y_m
+/// (pallet frame), under the pose X_VP: 0 when the block faces the camera.
+double FrontViewAngleRad(const Pose2& X_VP, double block_center_y_m, const Eigen::Vector2d& camera_V);
+
 /// An intensity edge near a segment end.
 struct ImageEdge {
   bool found{false};
@@ -113,10 +118,13 @@ struct PerceptionOptions {
   double min_segment_m{0.03};  ///< shorter segments cannot be a block's face
   double max_segment_m{0.25};
   double edge_min_strength{60.0};  ///< of the summed gradient (DN x rows)
-  /// A segment's width about its block's: this (wear, bevels) and width_sigma_px of the
-  /// ends' footprint at the segment's depth, in quadrature.
+  /// A segment's width about its block's: this (bevels seen in part) and width_sigma_px
+  /// of the ends' footprint at the segment's depth, in quadrature, and the pallet's
+  /// wear (width_wear_sigma_m), which moves the width and each bevel: once at the full
+  /// width, three times in quadrature at the flat face's.
   double width_sigma_m{0.005};
   double width_sigma_px{1.5};
+  double width_wear_sigma_m{-1.0};  ///< negative: the pallet's wear_sigma_m
   /// Each hypothesis carries the covariance of the pose its first assigned block gives
   /// alone (PoseHypothesis::anchor_covariance), and the ranking scores the pose under
   /// the prior with it: the log-likelihood already scores the other blocks given that
@@ -261,8 +269,16 @@ struct PerceptionOptions {
   double edge_gate_px{1.5};       ///< an image edge is associated within this of its prediction
   /// Added in quadrature to the edge noise when an edge's residual scores its hypothesis.
   double edge_systematic_px{0.5};
-  int max_hypotheses{8};          ///< fitted association hypotheses (before bevel variants)
+  int max_hypotheses{12};         ///< fitted association hypotheses (before bevel variants)
+  /// With two or more blocks assigned, the fit starts from the heading of their
+  /// segments' common front line (fixed over the blocks' spacing) instead of the front
+  /// line through the samples kept, which may be one short segment's.
+  bool start_heading_from_segment_lines{true};
   double plausible_nats{30.0};    ///< hypotheses further below the best are not fitted
+  /// A fitted pose that turns an assigned block's front further than this from the
+  /// camera (the angle between the face's normal and the line of sight to it) is not a
+  /// reading of the pallet's front: a stripe that foreshortened would not be block-wide.
+  double max_view_angle_rad{1.309};  // 75 deg
   double ambiguity_nats{2.3};     ///< best less than this above the second: ambiguous
   FrontFitOptions fit{};
 
