@@ -135,6 +135,8 @@ bool EstimatorOptions::IsValid(std::string* error) const {
     os << "reinitialise_after_gated: must be >= 0 (" << reinitialise_after_gated << ")";
   else if (!(std::isfinite(reinitialise_prior_inflation) && reinitialise_prior_inflation >= 0.0))
     os << "reinitialise_prior_inflation: must be finite and >= 0 (" << reinitialise_prior_inflation << ")";
+  else if (!(std::isfinite(lost_prior_inflation) && lost_prior_inflation >= 0.0))
+    os << "lost_prior_inflation: must be finite and >= 0 (" << lost_prior_inflation << ")";
   else if (reinitialise_after_contradicted < 0)
     os << "reinitialise_after_contradicted: must be >= 0 (" << reinitialise_after_contradicted << ")";
   else if (!(std::isfinite(contradiction_nats) && contradiction_nats > 0.0))
@@ -379,7 +381,12 @@ UpdateSummary Estimator::Update(const Observation& o) {
   if (none_model) log_p.pop_back();
   const bool none_likelier = none_model && log_p_none > *std::max_element(log_p.begin(), log_p.end());
   if (!initialised() || (next.belief.lost && options_.reinitialise_when_lost)) {
-    Initialise(o, HypothesisLogProbabilities(o, options_.use_hypothesis_likelihood, std::nullopt), &next);
+    // A lost track still says where the pallet can be: its covariance has grown with
+    // the motion over the misses (lost_prior_inflation; 0: the observation alone).
+    std::vector<double> log_q = HypothesisLogProbabilities(o, options_.use_hypothesis_likelihood, std::nullopt);
+    if (initialised())
+      log_q = WeighedByTrack(o, log_q, next.belief.mixture.MomentMatched(), options_.lost_prior_inflation);
+    Initialise(o, log_q, &next);
     summary.outcome = UpdateSummary::Outcome::kInitialised;
     summary.children = static_cast<int>(o.hypotheses.size());
     summary.message = "initialised from " + std::to_string(o.hypotheses.size()) + " hypotheses";

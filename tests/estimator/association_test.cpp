@@ -329,6 +329,42 @@ TEST(Association, RestartWeighsTheHypothesesByWhereTheTrackWas) {
   ExpectRestartedOnto(est, r, "R-M-L", 0, 100.0, 0.9);
 }
 
+// A track lost after frames without a pallet reinitialises from the next observation,
+// each hypothesis weighed by its density under the lost track (lost_prior_inflation, 1):
+// of two readings a block spacing apart, the one 2 cm from a track of 10 cm std wins
+// although perception prefers the other by 3 nats; with 0 the observation alone decides.
+// (Clutter consistency trial seed 1001: a track still as wide as the prior, lost after
+// five frames of loads, restarted on the left block's reading of the right block.)
+TEST(Association, LostTrackReinitialisesWhereItWas) {
+  const Gaussian3 prior{{3.0, 0.0, 0.0}, Eigen::Vector3d(0.01, 0.01, 0.01).asDiagonal()};
+  const Eigen::Matrix3d R = Eigen::Vector3d(1e-4, 1e-4, 1e-4).asDiagonal();
+  Observation obs;
+  obs.status = ObservationStatus::kOk;
+  obs.time_s = 3.0;
+  obs.hypotheses = {{{3.0, 0.02, 0.0}, R, 0.0, "_-_-R", {}}, {{3.0, -0.68, 0.0}, R, 3.0, "L-_-_", {}}};
+  for (const double k : {1.0, 0.0}) {
+    EstimatorOptions o = KeepEveryComponent();
+    o.max_consecutive_misses = 3;
+    o.lost_prior_inflation = k;
+    Estimator est(o, prior);
+    Observation none;
+    none.status = ObservationStatus::kNoPalletInView;
+    for (int f = 0; f < 3; ++f) {
+      none.time_s = f;
+      est.Update(none);
+    }
+    ASSERT_TRUE(est.belief().lost);
+    const Gaussian3 track = est.belief().mixture.MomentMatched();
+    EXPECT_EQ(est.Update(obs).outcome, UpdateSummary::Outcome::kInitialised);
+    if (k > 0.0) {
+      EXPECT_NEAR(WeightOf(est, "_-_-R"), RestartWeight(obs, track, k * k, 0), 1e-9);
+      EXPECT_GT(WeightOf(est, "_-_-R"), 0.99);
+    } else {
+      EXPECT_NEAR(WeightOf(est, "_-_-R"), 1.0 / (1.0 + std::exp(3.0)), 1e-9);
+    }
+  }
+}
+
 // An observation contradicts the track when its likeliest reading is gated out while the
 // readings the track accepts are more than contradiction_nats (5) less likely, and the
 // likeliest lies within the gate of the track with its std multiplied by

@@ -90,6 +90,13 @@ struct EstimatorOptions {
   int max_consecutive_misses{5};
   /// When the track is lost, the next observation with a pose reinitialises from it.
   bool reinitialise_when_lost{true};
+  /// ... each hypothesis weighed by its density under the lost track's moment-matched
+  /// Gaussian with its std multiplied by this (and the hypothesis's own covariance
+  /// added): a track lost after misses has grown with the motion since its last update
+  /// and still says where the pallet can be, so that of two one-block readings a block
+  /// spacing apart the one where the track is wins. 0: the observation's hypotheses
+  /// alone.
+  double lost_prior_inflation{1.0};
   /// Reinitialise from the observation when every hypothesis of this many consecutive
   /// unambiguous observations (status ok), taken at two postures at least (a move in
   /// between), was gated out: the track, not perception, is then the likelier to be
