@@ -414,6 +414,9 @@ TEST(Association, ContradictionOptionsOutOfRangeAreNamed) {
   o.contradiction_prior_inflation = std::numeric_limits<double>::infinity();
   EXPECT_EQ(error_of(o).rfind("contradiction_prior_inflation:", 0), 0u) << error_of(o);
   o = {};
+  o.lost_prior_inflation = -1.0;
+  EXPECT_EQ(error_of(o).rfind("lost_prior_inflation:", 0), 0u) << error_of(o);
+  o = {};
   std::string e;
   EXPECT_TRUE(o.IsValid(&e)) << e;
 }
