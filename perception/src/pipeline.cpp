@@ -68,6 +68,8 @@ void PerceptionOptions::Validate(const std::string& name) const {
   positive("red_gain", red_gain);
   positive("roi_n_sigma", roi_n_sigma);
   positive("range_jump_m", range_jump_m);
+  positive("prior_line_merge_px", prior_line_merge_px);
+  positive("stripe_end_edge_gate_px", stripe_end_edge_gate_px);
   positive("min_segment_m", min_segment_m);
   positive("max_segment_m", max_segment_m);
   positive("width_sigma_m", width_sigma_m);
@@ -363,6 +365,22 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     l.u0_px += det.roi.col_min;
     l.v0_px += det.roi.row_min;
   }
+  if (prior && options_.search_prior_stripe_line) {
+    double u_end = 0.0;
+    const StripeLine predicted = PredictedStripeLine(camera_, pallet_, Pose2::FromVector(prior->mean), &u_end);
+    if (predicted.found) {
+      // Compared over the front's columns at the prior's mean, within the ROI.
+      auto clip = [&](double u) {
+        return std::clamp(u, static_cast<double>(det.roi.col_min), static_cast<double>(det.roi.col_max));
+      };
+      const double u_a = clip(predicted.u0_px), u_b = clip(u_end);
+      bool near = false;
+      for (const StripeLine& l : lines)
+        near = near || (std::abs(l.RowAt(u_a) - predicted.RowAt(u_a)) <= options_.prior_line_merge_px &&
+                        std::abs(l.RowAt(u_b) - predicted.RowAt(u_b)) <= options_.prior_line_merge_px);
+      if (!near) lines.push_back(predicted);
+    }
+  }
   det.lines = lines;
   det.peaks = FindStripePeaks(bgr, det.roi, lines, options_.peaks);
   if (static_cast<int>(det.peaks.size()) < options_.min_points)
@@ -387,12 +405,43 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   // A jump of forward distance between neighbours j and j + 1 splits a segment when it
   // exceeds range_jump_m and gate_sigmas times the std of the difference of the two
   // samples' ranges (noisy sensors: 2.6 px of row noise is 4 cm of range at 1 m).
-  auto jump_threshold = [&](int j) {
+  auto pair_jump_threshold = [&](int a, int b) {
     double var = 0.0;
-    for (int i : {j, j + 1})
+    for (int i : {a, b})
       var += camera_.PointCovariance({det.peaks[i].u_px, det.peaks[i].v_px}, 0.0, row_sigma(i))(0, 0);
     return std::max(options_.range_jump_m, options_.gate_sigmas * std::sqrt(var));
   };
+  auto jump_threshold = [&](int j) { return pair_jump_threshold(j, j + 1); };
+
+  // A lone column whose range jumps away from both neighbours, which agree with each
+  // other, is an outlier of its peak (0.8 px of row is 7 cm of range at 4 m), not a
+  // surface one column wide: it is dropped, leaving a one-column gap, so that it does
+  // not split its face's segment.
+  if (options_.drop_lone_spikes) {
+    std::vector<char> spike(det.peaks.size(), 0);
+    const auto n = static_cast<int>(det.peaks.size());
+    for (int i = 1; i + 1 < n; ++i) {
+      const Eigen::Vector2d &l = det.points_V[i - 1], &c = det.points_V[i], &r = det.points_V[i + 1];
+      if (!l.allFinite() || !c.allFinite() || !r.allFinite()) continue;
+      if (det.peaks[i + 1].u_px - det.peaks[i - 1].u_px > options_.max_column_gap + 1) continue;
+      const double dl = c.x() - l.x(), dr = c.x() - r.x();
+      if (dl * dr > 0.0 && std::abs(dl) > jump_threshold(i - 1) && std::abs(dr) > jump_threshold(i) &&
+          std::abs(r.x() - l.x()) <= pair_jump_threshold(i - 1, i + 1))
+        spike[static_cast<std::size_t>(i)] = 1;
+    }
+    std::size_t w = 0;
+    for (std::size_t i = 0; i < det.peaks.size(); ++i) {
+      if (spike[i]) {
+        ++det.dropped_spikes;
+        continue;
+      }
+      det.peaks[w] = det.peaks[i];
+      det.points_V[w] = det.points_V[i];
+      ++w;
+    }
+    det.peaks.resize(w);
+    det.points_V.resize(w);
+  }
 
   // 5. Segments: split at column gaps and range jumps.
   for (int i = 0; i < static_cast<int>(det.peaks.size());) {
@@ -1342,7 +1391,10 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   // the bevel's outer end, (b, c -+ w/2), between that column and the next. Kept only
   // where the stripe then stops or falls behind (not where a nearer surface cuts it, nor
   // at the ROI's side).
-  auto stripe_ends = [&](const std::vector<int>& seg_of_block, const FrontFitResult& fit) {
+  // `clear`, when given, receives per end whether the stripe leaves the block's depth
+  // there: no sample in the next max_column_gap + 1 columns within range_jump_m of it.
+  auto stripe_ends = [&](const std::vector<int>& seg_of_block, const FrontFitResult& fit,
+                         std::vector<bool>* clear = nullptr) {
     std::vector<EdgeFeature> out;
     const Pose2 X_PV = Inverse(fit.X_VP);
     for (int j = 0; j < n_blocks; ++j) {
@@ -1368,11 +1420,20 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const int inner = dir < 0 ? sg.last : sg.first;
         while (i != inner && !on_block(i)) i -= dir;  // a side face's samples in the segment
         if (!on_block(i)) continue;
+        // Outward over the block's samples, across up to max_column_gap columns without
+        // one on it (no peak, a lone outlier dropped or another surface's peak there).
         while (true) {
-          const int q = i + dir;
-          if (q < 0 || q >= static_cast<int>(det.peaks.size())) break;
-          if (std::abs(det.peaks[q].u_px - det.peaks[i].u_px) > 1.5 || !on_block(q)) break;
-          i = q;
+          int step = -1;
+          const double reach = options_.stripe_end_across_gaps ? options_.max_column_gap + 1.5 : 1.5;
+          for (int q = i + dir; q >= 0 && q < static_cast<int>(det.peaks.size()) &&
+                                std::abs(det.peaks[q].u_px - det.peaks[i].u_px) <= reach;
+               q += dir)
+            if (on_block(q)) {
+              step = q;
+              break;
+            }
+          if (step < 0) break;
+          i = step;
         }
         const int next = i + dir;
         bool valid = true;
@@ -1384,7 +1445,17 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         }
         const double u_end = det.peaks[i].u_px + 0.5 * dir;
         if (u_end <= det.roi.col_min + 1.0 || u_end >= det.roi.col_max - 1.0) valid = false;
-        if (valid) out.push_back({u_end, j, side, EdgeKind::kBevelOuter, options_.stripe_end_sigma_px});
+        if (!valid) continue;
+        out.push_back({u_end, j, side, EdgeKind::kBevelOuter, options_.stripe_end_sigma_px});
+        if (clear) {
+          bool runs_on = false;
+          for (int q = i + dir; q >= 0 && q < static_cast<int>(det.peaks.size()) &&
+                                std::abs(det.peaks[q].u_px - det.peaks[i].u_px) <= options_.max_column_gap + 1.5;
+               q += dir)
+            runs_on = runs_on || (det.points_V[q].allFinite() && det.points_V[i].allFinite() &&
+                                  std::abs(det.points_V[q].x() - det.points_V[i].x()) <= options_.range_jump_m);
+          clear->push_back(!runs_on);
+        }
       }
     }
     return out;
@@ -1490,8 +1561,22 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       }
     }
     if (c.fit.status == FrontFitStatus::kOk && options_.stripe_end_features) {
-      std::vector<EdgeFeature> ends = stripe_ends(a.segment_of_block, c.fit);
+      std::vector<bool> clear;
+      std::vector<EdgeFeature> ends = stripe_ends(a.segment_of_block, c.fit, &clear);
       if (!ends.empty()) {
+        // The laser leaves the block at its bevel's outer end: where the stripe leaves
+        // the block's depth there, an image edge read on the same side further out is
+        // another surface's (a pocket's far side, a neighbour's), not the block's.
+        std::erase_if(c.edges, [&](const EdgeFeature& e) {
+          if (e.sigma_px > 0.0) return false;
+          for (std::size_t m = 0; m < ends.size(); ++m) {
+            const EdgeFeature& end = ends[m];
+            if (clear[m] && end.block == e.block && end.side == e.side &&
+                (e.side == 0 ? e.u_px - end.u_px : end.u_px - e.u_px) > options_.stripe_end_edge_gate_px)
+              return true;
+          }
+          return false;
+        });
         c.edges.insert(c.edges.end(), ends.begin(), ends.end());
         run_fit(c, c.fit.X_VP);
       }

@@ -79,6 +79,25 @@ Roi RoiFromPrior(const RangeCamera& camera, const PalletDescription& pallet, con
   return roi;
 }
 
+StripeLine PredictedStripeLine(const RangeCamera& camera, const PalletDescription& pallet, const Pose2& X_VP,
+                               double* u_end_px) {
+  StripeLine line;
+  double y_lo = std::numeric_limits<double>::infinity(), y_hi = -y_lo;
+  for (const Block& b : pallet.front_blocks) {
+    y_lo = std::min(y_lo, b.center_y_m - 0.5 * b.width_m);
+    y_hi = std::max(y_hi, b.center_y_m + 0.5 * b.width_m);
+  }
+  if (!(y_lo < y_hi)) return line;
+  const auto a = camera.Project(X_VP.TransformPoint({0.0, y_lo}));
+  const auto b = camera.Project(X_VP.TransformPoint({0.0, y_hi}));
+  if (!a || !b || std::abs(b->x() - a->x()) < 1.0) return line;
+  line.found = true;
+  line.u0_px = a->x(), line.v0_px = a->y(), line.rho_px = 0.0;
+  line.angle_rad = std::atan((b->y() - a->y()) / (b->x() - a->x()));
+  if (u_end_px) *u_end_px = b->x();
+  return line;
+}
+
 double StripeLine::RowAt(double u) const {
   return v0_px + (rho_px + (u - u0_px) * std::sin(angle_rad)) / std::cos(angle_rad);
 }
@@ -386,6 +405,9 @@ void PeakOptions::Validate(const std::string& name) const {
   if (!std::isfinite(two_surface_noise_sigmas) || two_surface_noise_sigmas < 0.0)
     throw ValidationError(name + ".two_surface_noise_sigmas",
                           "must be >= 0 (" + std::to_string(two_surface_noise_sigmas) + ")");
+  if (two_surface_average_px < 0 || two_surface_average_px > 8)
+    throw ValidationError(name + ".two_surface_average_px",
+                          "must be in 0..8 (" + std::to_string(two_surface_average_px) + ")");
   if (two_surface_neighbours < 0 || two_surface_neighbours > 4)
     throw ValidationError(name + ".two_surface_neighbours",
                           "must be in 0..4 (" + std::to_string(two_surface_neighbours) + ")");
@@ -534,7 +556,7 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
   };
   struct WindowSurfaces {
     int w{0};
-    float gb_min{0.0f}, f_min{0.0f};
+    float gb_min{0.0f}, f_min{0.0f}, f_noise{0.0f};
     std::vector<int> sign;
   };
   std::vector<WindowSurfaces> surface_cache;
@@ -568,16 +590,38 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
       };
       const float k = static_cast<float>(options.two_surface_noise_sigmas);
       ws.gb_min = std::max(ws.gb_min, k * noise_sd(true));
-      ws.f_min = std::max(ws.f_min, k * noise_sd(false));
+      ws.f_noise = k * noise_sd(false);
     }
     ws.sign.assign(columns.size(), 0);
-    for (std::size_t i = 0; i < all.size(); ++i) {
+    // The green + blue's change per column; the filtered change (and the ratio of the
+    // two) over the column and those of its neighbours within two_surface_average_px
+    // (adjacent in the image) whose green + blue changes the same way: a surface
+    // boundary's levels run on along the stripe, the sides' noise does not, and a
+    // filtered change near the threshold would otherwise split some columns of a face
+    // and not others, biasing the rows of those by up to 0.4 px (7 cm at 4 m).
+    const int avg = std::max(0, options.two_surface_average_px);
+    auto gb_sign = [&](std::size_t i) {
       const Sides& sd = all[i];
-      if (sd.sign != 2) continue;
+      if (sd.sign != 2) return 0;
       const float dgb = sd.gb_a - sd.gb_b;
-      if (two_surface > 0.0f && std::abs(dgb) >= ws.gb_min && std::abs(sd.a - sd.b) >= ws.f_min &&
-          (sd.a - sd.b) / dgb < 2.0f)
-        ws.sign[i] = dgb > 0.0f ? 1 : -1;
+      return std::abs(dgb) >= ws.gb_min ? (dgb > 0.0f ? 1 : -1) : 0;
+    };
+    std::vector<int> gbs(all.size());
+    for (std::size_t i = 0; i < all.size(); ++i) gbs[i] = two_surface > 0.0f ? gb_sign(i) : 0;
+    for (std::size_t i = 0; i < all.size(); ++i) {
+      if (gbs[i] == 0) continue;
+      float df = 0.0f, dgb = 0.0f;
+      int m = 0;
+      for (int d = -avg; d <= avg; ++d) {
+        const long j = static_cast<long>(i) + d;
+        if (j < 0 || j >= static_cast<long>(all.size())) continue;
+        const auto ju = static_cast<std::size_t>(j);
+        if (columns[ju].u != columns[i].u + d || gbs[ju] != gbs[i]) continue;
+        df += all[ju].a - all[ju].b, dgb += all[ju].gb_a - all[ju].gb_b, ++m;
+      }
+      df /= static_cast<float>(m), dgb /= static_cast<float>(m);
+      const float f_min = std::max(ws.f_min, ws.f_noise / std::sqrt(static_cast<float>(m)));
+      if (std::abs(df) >= f_min && df / dgb < 2.0f) ws.sign[i] = gbs[i];
     }
     surface_cache.push_back(std::move(ws));
     return surface_cache.back();

@@ -113,7 +113,9 @@ TEST(RenderedConsistency, TrueAssociationRejectsAShiftedAssignment) {
 // reads. With its stripe read at its true depth (the two-surface peaks) the box passed
 // for the middle block beside the right one. The stripe's surface ending inside the
 // centre of gravity's window (StripePeak::surface_edge) is that edge: with it the right
-// block alone ranks first.
+// block alone ranks first. (Since stop 25 the walk out to a stripe end crosses a column
+// without a peak, and the right block's end found that way ranks it first without the
+// window's edge too; both readings here walk as before, stopping at the first gap.)
 TEST(RenderedConsistency, LoadsBottomEdgeJustUnderItsStripeTellsItFromABlock) {
   const Scenario sc = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
   // The draws of RunConsistency's trial: the scene and camera (BeginTrial), the truth
@@ -132,12 +134,13 @@ TEST(RenderedConsistency, LoadsBottomEdgeJustUnderItsStripeTellsItFromABlock) {
   ASSERT_NEAR(truth.x(), 3.895, 1e-3);
   ASSERT_FALSE(FaceInView(1, f.truth));  // the middle block is hidden
   ASSERT_TRUE(FaceInView(0, f.truth));   // the right one is in view
-  perception::PerceptionOptions without;
+  perception::PerceptionOptions with;
+  with.stripe_end_across_gaps = false;
+  perception::PerceptionOptions without = with;
   without.below_stripe_window_fraction = 0.0;
   for (const bool on : {true, false}) {
     SCOPED_TRACE(on ? "with the window's edge" : "without it");
-    const perception::Perception perception(sc.camera, sc.pallet, sc.sensor_noise,
-                                            on ? perception::PerceptionOptions{} : without);
+    const perception::Perception perception(sc.camera, sc.pallet, sc.sensor_noise, on ? with : without);
     perception::PerceptionDetails d;
     const Observation o = perception.Process(f.image, prior, &d);
     ASSERT_TRUE(o.HasPose()) << o.message;

@@ -158,9 +158,10 @@ struct LoadEdgeFrame {
   std::vector<double> truth;
 };
 template <typename LoadOver>
-LoadEdgeFrame RenderLoadEdge(LoadOver load_over, double noise_dn = 0.0, unsigned seed = 1) {
+LoadEdgeFrame RenderLoadEdge(LoadOver load_over, double noise_dn = 0.0, unsigned seed = 1,
+                             cv::Vec3b load = {52, 94, 167}) {
   LoadEdgeFrame f;
-  const cv::Vec3b load(52, 94, 167), wood(89, 111, 149);  // B, G, R as rendered
+  const cv::Vec3b wood(89, 111, 149);  // B, G, R as rendered
   f.bgr.create(LoadEdgeFrame::kRows, LoadEdgeFrame::kCols, CV_8UC3);
   f.truth.resize(LoadEdgeFrame::kCols);
   const double sigma = 1.2, amplitude = 70.0;
@@ -243,6 +244,55 @@ TEST(PeakEstimator, IsolatedOrNoisyColumnsKeepOneLevel) {
               split_isolated, split_each, split(gated), gated.size(), split(ungated), ungated.size());
   EXPECT_LT(split(gated), static_cast<int>(gated.size()) / 20);
   EXPECT_GT(split(ungated), static_cast<int>(ungated.size()) / 2);
+}
+
+// A shaded surface over the stripe (a load's bottom edge 1.5 px above it): its green +
+// blue 47 DN under the wood's, its filtered level only 17 DN over it, as under the
+// clutter's loads at 3-4 m. One level for both (the mean of the window's sides) pulls
+// the rows toward the load by about half a pixel; the filtered change, under a 20 DN
+// threshold column by column, is over 10 DN as the mean of the five columns about each.
+TEST(PeakEstimator, SmallFilteredStepOverAFaceIsStillTwoSurfaces) {
+  const LoadEdgeFrame f = RenderLoadEdge([](int) { return true; }, 0.0, 1, cv::Vec3b(60, 93, 134));
+  auto measure = [&](const PeakOptions& o) {
+    const std::vector<StripePeak> peaks = Peaks(f, o);
+    double sum = 0.0;
+    int split = 0;
+    for (const StripePeak& p : peaks) {
+      sum += p.v_px - f.truth[static_cast<int>(p.u_px)];
+      split += p.surface_edge != 0;
+    }
+    return std::tuple<int, int, double>(static_cast<int>(peaks.size()), split, peaks.empty() ? 0.0 : sum / peaks.size());
+  };
+  PeakOptions stop24;
+  stop24.two_surface_filtered_min = 20.0;
+  stop24.two_surface_average_px = 0;
+  const auto [n_with, split_with, with] = measure(PeakOptions{});
+  const auto [n_without, split_without, without] = measure(stop24);
+  std::printf("averaged: %d columns, %d split, mean row error %.3f px; per column at 20 DN: %d, %d, %.3f px\n", n_with,
+              split_with, with, n_without, split_without, without);
+  const int cols = LoadEdgeFrame::kCols;
+  EXPECT_GT(n_with, cols * 9 / 10);
+  EXPECT_GT(split_with, n_with * 9 / 10);
+  EXPECT_LT(std::abs(with), 0.1);
+  EXPECT_LT(split_without, n_without / 10);
+  EXPECT_LT(without, -0.3);
+
+  // Under 2 DN of noise per channel the filtered change's noise gate (six times the
+  // pixels' noise) is near 29 DN for one column and 13 DN for the mean of five.
+  const LoadEdgeFrame noisy = RenderLoadEdge([](int) { return true; }, 2.0, 3, cv::Vec3b(60, 93, 134));
+  PeakOptions own_column;
+  own_column.two_surface_average_px = 0;
+  auto split_of = [&](const PeakOptions& o) {
+    const std::vector<StripePeak> peaks = Peaks(noisy, o);
+    return std::pair<int, int>(
+        static_cast<int>(std::count_if(peaks.begin(), peaks.end(), [](const StripePeak& p) { return p.surface_edge != 0; })),
+        static_cast<int>(peaks.size()));
+  };
+  const auto [split_avg, n_avg] = split_of(PeakOptions{});
+  const auto [split_own, n_own] = split_of(own_column);
+  std::printf("noisy: averaged %d of %d split, own column %d of %d\n", split_avg, n_avg, split_own, n_own);
+  EXPECT_GT(split_avg, n_avg * 8 / 10);
+  EXPECT_LT(split_own, n_own / 5);
 }
 
 }  // namespace

@@ -389,6 +389,15 @@ struct ClutterFrame {
     prior.mean = prior_mean.Vector();
     prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 2.0 * kDeg * 2.0 * kDeg).asDiagonal();
   }
+  // A frame of a consistency trial (the scene's and the camera's seeds drawn apart) with
+  // the belief's region of interest as the prior.
+  ClutterFrame(std::uint64_t scene_seed, std::uint64_t camera_seed, std::uint64_t render_seed, const Pose2& truth,
+               const Gaussian3& roi_prior)
+      : scenario(Load("clutter")),
+        scene(scenario, scene_seed),
+        renderer(scene, sim::DrawTrueCamera(scenario.camera, scenario.sensor_noise, camera_seed), scenario.render),
+        frame(renderer.Render(truth, render_seed)),
+        prior(roi_prior) {}
   // The frame read with options o.
   Observation Read(const PerceptionOptions& o, PerceptionDetails* d) const {
     return Perception(scenario.camera, scenario.pallet, scenario.sensor_noise, o).Process(frame.image, prior, d);
@@ -661,15 +670,31 @@ TEST(RenderedFrames, BoardCoveredOverABlockIsNotRead) {
   EXPECT_GE(d.board_cover_edge[static_cast<std::size_t>(k)], with.above_stripe_edge_min);
 }
 
-// Frame 6 of the same command at 3.5 m with one scene per range (`--frames 40`): a box
-// hangs across the laser plane before the hidden middle block, within millimetres of its
-// place. Its stripe is split 4-5 px inside its right side, where the stripe's amplitude
-// falls from about 200 to 130, so the box's own side over the board lies beyond the
-// near window of the segment's end. The stripe runs on at the box's depth past that end,
-// and the edge is read as the segment's own: the outer two blocks alone are the answer.
+// The stripe's peaks as read at stop 24: the filtered change between two surfaces
+// tested column by column against 20 DN, and lone outlier columns kept. The frames
+// below showed their option's case with these peaks; the peaks read since (the mean
+// change over five columns against 10 DN, lone outliers dropped) no longer split
+// their faces' stripes, and no frame of the command's 1400 (200 layouts per range)
+// shows it.
+PerceptionOptions Stop24Peaks() {
+  PerceptionOptions o;
+  o.peaks.two_surface_filtered_min = 20.0;
+  o.peaks.two_surface_average_px = 0;
+  o.drop_lone_spikes = false;
+  return o;
+}
+
+// Frame 33 at 2 m (`--frames 40 --scenes 40`): loads hide the left and middle blocks. Two
+// boxes stand side by side at the same depth before the middle block's place, and the
+// stripe over them splits between them. The nearer box's side over the board lies
+// beyond the near window of its segment's end, and the stripe runs on at its depth past
+// that end: the edge is read as the segment's own side, the box's, and read as the
+// middle block it scores 3 nats less (deck -4.5 against -1.3). The right block alone is
+// then the best reading; with that edge read as a neighbour's, the box and the right
+// block were.
 TEST(RenderedFrames, EdgePastASplitSegmentsEndIsItsOwnSide) {
-  const ClutterFrame c(1005, 100500006, {3.5014983386661775, -0.002631744910126002, -0.0033051057450988581},
-                       {3.5527003371634622, -0.032667685592063254, 0.0060065339651818352});
+  const ClutterFrame c(3301002, 100200033, {2.0009002147204211, 0.00027505309532564401, -0.0059680174024750281},
+                       {2.031646409868106, 0.023500420553436766, -0.013928972040713227});
   PerceptionOptions with;
   PerceptionOptions without = with;
   without.deck_far_own_where_surface_runs_on = false;
@@ -691,28 +716,32 @@ TEST(RenderedFrames, WornBlocksFlatFaceIsStillItsBlocks) {
   ExpectOptionMendsClutterFrame(c, with, without, -1.0, /*every_block_in_view=*/true);
 }
 
-// Frame 30 at 2.5 m: a load hides the middle block; the outer blocks are worn, their flat
-// faces 43 columns wide (75 mm against the nominal 80), the right one split from a wide
-// bevel. Trimmed by a bevel and the wear's margin at each end (16 px at 2.5 m), each
-// keeps a short stripe, and the fit of both started from the front line through those:
-// it ended 32 mrad off, and the load before the middle block, read as it, ranked first.
-// Started from the two segments' common front line, fixed over the blocks' 0.70 m, the
-// fit ends 7 mrad off and the outer blocks are the best reading.
+// Frame 111 at 4 m with 200 layouts (`--frames 200 --scenes 200`): a load hides the
+// middle block; the outer blocks' segments span 32 and 31 of their 36 and 34 columns. The
+// fit of the two started from the front line through the samples kept (the middle halves
+// of the two short stripes, 16 columns each) ends in another minimum, 74 mm and 0.23 rad
+// off, 17 nats under; started from the two segments' common front line, fixed over the
+// blocks' 0.70 m, it ends 1 mm and 0.6 mrad off and is the best reading by 10 nats. (Over
+// that command's 1400 frames the common line mends 12 frames and loses 5: frames 6 and
+// 126 at 4 m, among others, are right from the old start and wrong from it.)
 TEST(RenderedFrames, TwoBlocksFitStartsFromTheirCommonFrontLine) {
-  const ClutterFrame c(3001003, 100300030, {2.5029788374222557, -0.0024494260530818135, 0.0059276723691034181},
-                       {2.5369768070305119, 0.0290203793887885, 0.015525949395074172});
+  const ClutterFrame c(11101006, 100600111, {3.9991133386056741, 5.0131697073523603e-05, 0.0079175833903228007},
+                       {4.0214929776438257, -0.052396221156701145, -0.028353166786643548});
   PerceptionOptions with;
   PerceptionOptions without = with;
   without.start_heading_from_segment_lines = false;
   ExpectOptionMendsClutterFrame(c, with, without, -1.0, /*every_block_in_view=*/true);
 }
 
-// Frame 6 at 4 m: loads hide the middle and right blocks. The left block alone, the true
-// reading, is the ninth by its geometry's score: with 8 fitted hypotheses it is not
-// offered, with 12 it is (3 nats under the best).
+// Frame 134 at 2.5 m with 200 layouts (`--frames 200 --scenes 200`): three loads hide the
+// left and middle blocks. The right block alone, the true reading, is not among the
+// first eight by its geometry's score (the loads' segments, block-wide, pair and triple
+// with it): with 8 fitted hypotheses it is not offered, with 12 it is, and it is the best
+// reading by 17 nats.
+// (Of that command's 1400 frames, 3 offer the true reading with 12 and not with 8.)
 TEST(RenderedFrames, TwelveHypothesesOfferTheLoneBlock) {
-  const ClutterFrame c(601006, 100600006, {3.9991662286650413, -0.0025315859284066101, 0.0037638348984695468},
-                       {3.9962989124017083, -0.010882705669383767, 0.013884454509287991});
+  const ClutterFrame c(13401003, 100300134, {2.4977036434443813, 0.00043586369970805613, -0.0051406079257962931},
+                       {2.4440195300157228, -0.011137540308540739, 0.021867381123603018});
   for (const int n : {12, 8}) {
     PerceptionOptions o;
     o.max_hypotheses = n;
@@ -723,6 +752,9 @@ TEST(RenderedFrames, TwelveHypothesesOfferTheLoneBlock) {
       return mission::TrueAssociation(h, d, c.frame.truth);
     });
     EXPECT_EQ(offered, n == 12) << n << " hypotheses: " << obs.message;
+    if (n == 12) {
+      EXPECT_TRUE(mission::BestReadingIsTrue(obs, d, c.frame.truth)) << obs.message;
+    }
   }
 }
 
@@ -740,16 +772,17 @@ TEST(RenderedFrames, FrontViewAngleIsTheTurnFromTheLineOfSight) {
   EXPECT_NEAR(FrontViewAngleRad({2.1, 0.0, 1.6}, 0.0, camera), 1.6, 1e-12);
 }
 
-// Frame 46 at 3.5 m of the same command with 200 layouts (`--frames 200 --scenes 200`):
-// the right block's segment read alone as the left or the right block fits a front
-// turned 1.5 rad, 86 degrees from the line of sight, which no block-wide stripe could
-// show. Such readings are not offered, and the true reading stays the best.
+// Frame 46 at 3.5 m of the same command with 200 layouts (`--frames 200 --scenes 200`),
+// with the stop-24 peaks: the right block's segment read alone as the left or the right
+// block fits a front turned 1.5 rad, 86 degrees from the line of sight, which no
+// block-wide stripe could show. Such readings are not offered, and the true reading
+// stays the best.
 TEST(RenderedFrames, FrontTurnedFromTheCameraIsNotAReading) {
   const ClutterFrame c(4601005, 100500046, {3.5022441163688995, 0.00099609131079647466, 0.00024792857495096923},
                        {3.5109618336436181, 0.0071014296754392274, 0.0037785641740000499});
   const Eigen::Vector2d camera(c.scenario.camera.mount_x_m, c.scenario.camera.mount_y_m);
   for (const double max_angle : {PerceptionOptions{}.max_view_angle_rad, 0.5 * std::numbers::pi}) {
-    PerceptionOptions o;
+    PerceptionOptions o = Stop24Peaks();
     o.max_view_angle_rad = max_angle;
     PerceptionDetails d;
     const Observation obs = c.Read(o, &d);
@@ -766,6 +799,108 @@ TEST(RenderedFrames, FrontTurnedFromTheCameraIsNotAReading) {
       EXPECT_GT(worst, PerceptionOptions{}.max_view_angle_rad) << obs.message;
     }
   }
+}
+
+// Frame 12 at 4 m (`--frames 40 --scenes 40`): a load hides the left block. A load's
+// bottom edge runs 1.2 px above the right block's stripe: the green + blue changes by
+// 45 DN there, the filtered level by 17-25 DN. Tested column by column against 20 DN
+// (the stop-24 peaks), the change splits some columns' windows and not others, and
+// those others' rows come out 0.3-0.8 px high (3-7 cm deep): the block's line is turned
+// or split, and the middle block alone is the best reading. With the
+// mean change over five columns against 10 DN every column of the face is split, and
+// the middle and right blocks are.
+TEST(RenderedFrames, FaceUnderALoadsEdgeKeepsItsRowsOverEveryColumn) {
+  const ClutterFrame c(1201006, 100600012, {4.0024187162975506, 0.0029056276956624591, 0.0042628199209725865},
+                       {3.9860517273653988, -0.0053847755580275231, -0.013725848514408591});
+  ExpectOptionMendsClutterFrame(c, PerceptionOptions{}, Stop24Peaks(), -1.0, /*every_block_in_view=*/true);
+}
+
+// The same frame with the stop-24 peaks: one column of the right block's stripe (u 767)
+// reads 0.8 px high, 6.6 cm deeper than its neighbours, which agree. Kept, it splits the
+// block's segment in two (22 and 6 columns); dropped as a lone outlier, the segment
+// runs over the whole face.
+TEST(RenderedFrames, LoneOutlierColumnDoesNotSplitItsFace) {
+  const ClutterFrame c(1201006, 100600012, {4.0024187162975506, 0.0029056276956624591, 0.0042628199209725865},
+                       {3.9860517273653988, -0.0053847755580275231, -0.013725848514408591});
+  for (const bool drop : {true, false}) {
+    PerceptionOptions o = Stop24Peaks();
+    o.drop_lone_spikes = drop;
+    PerceptionDetails d;
+    const Observation obs = c.Read(o, &d);
+    ASSERT_TRUE(obs.HasPose()) << obs.message;
+    const bool spans = std::any_of(d.segments.begin(), d.segments.end(), [](const Segment& g) {
+      return g.u_left_px <= 760.0 && g.u_right_px >= 772.0;
+    });
+    EXPECT_EQ(spans, drop) << (drop ? "dropped" : "kept");
+    if (drop) {
+      EXPECT_GE(d.dropped_spikes, 1);
+    } else {
+      EXPECT_EQ(d.dropped_spikes, 0);
+    }
+  }
+}
+
+// The last stop (1.0 m) of clutter consistency trial 74 (`palletdock consistency --scenario
+// scenarios/clutter.json --trials 200`; its seeds and region of interest, rendered here
+// without the trial's calibration error): the middle block's right bevel is worn to about
+// 3 mm, and its stripe ends there with nothing behind it for 13 columns (the pocket). The
+// image edge read on that side is the pocket's far side, 13 px further out; read as the
+// block's, it pulls the pose 5 mm sideways (7 mm in the trial: NEES 446 at that stop).
+// The laser leaves the block at its bevel's outer end: with that edge dropped the pose is
+// within 0.1 mm.
+TEST(RenderedFrames, ImageEdgePastAClearStripeEndIsNotTheBlocks) {
+  Gaussian3 roi;
+  roi.mean = Eigen::Vector3d(0.99746065648428905, 0.0010261990793661293, -0.0015699332155690374);
+  roi.covariance << 6.5690034093748935e-06, 8.6602910154230647e-08, -6.8247442211598258e-08, 8.6602910154230647e-08,
+      2.964018530314782e-06, 1.4971933047095962e-06, -6.8247442211598258e-08, 1.4971933047095962e-06,
+      1.1230729956559475e-06;
+  const ClutterFrame c(10582471827204892518ULL, 13244372071921977076ULL, 16556491976544962892ULL,
+                       {0.99678343127740021, 0.0021094978293607625, 0.00032505900545565236}, roi);
+  for (const bool gate : {true, false}) {
+    PerceptionOptions o;
+    if (!gate) o.stripe_end_edge_gate_px = 1e3;
+    PerceptionDetails d;
+    const Observation obs = c.Read(o, &d);
+    ASSERT_TRUE(obs.HasPose()) << obs.message;
+    EXPECT_TRUE(mission::BestReadingIsTrue(obs, d, c.frame.truth)) << obs.message;
+    const double dy = obs.hypotheses.front().X_VP.y - c.frame.truth.X_VP.y;
+    std::printf("%s: best %s, y error %.2f mm\n", gate ? "gated" : "not gated", obs.hypotheses.front().label.c_str(),
+                1e3 * dy);
+    if (gate) {
+      EXPECT_LT(std::abs(dy), 0.003);
+    } else {
+      EXPECT_GT(std::abs(dy), 0.005);
+    }
+  }
+}
+
+// Frame 12 at 1.5 m (`--frames 40 --scenes 40`): the left block's stripe has no peak in
+// one column near its left end (u 285), 11 columns inside the block's side. The walk out
+// to the stripe's end stopped there and put the bevel's outer end 11 px inside, and the
+// middle and right blocks without the left ranked first; across the gap it reaches the
+// block's side, and all three blocks are the best reading.
+TEST(RenderedFrames, StripeEndIsFoundAcrossAColumnWithoutAPeak) {
+  const ClutterFrame c(1201001, 100100012, {1.4978827505330767, -0.0015691068800221556, -0.0076830836958580199},
+                       {1.5057278099140152, 0.029489554672701802, -0.037879819212313634});
+  PerceptionOptions with;
+  PerceptionOptions without = with;
+  without.stripe_end_across_gaps = false;
+  ExpectOptionMendsClutterFrame(c, with, without, -1.0, /*every_block_in_view=*/true);
+}
+
+// Frame 18 at 1.5 m (`--frames 40 --scenes 40`): loads hide the left block. Of the three
+// Radon lines, none runs along the pallet front's stripe: the second crosses it at the
+// middle block and is 10 px off at the right block, so that block's columns are searched
+// away from its stripe and only 26 of its 95 get a peak there. The front's line at the
+// prior's mean, searched too, finds them all, and the middle and right blocks are the
+// best reading (the middle alone without).
+TEST(RenderedFrames, PriorsStripeLineIsSearchedToo) {
+  const ClutterFrame c(1801001, 100100018, {1.4976568122813774, -0.001671840214067134, -0.0083357678374067993},
+                       {1.48161928505087, 0.018983018555200838, 0.009218910749489816});
+  PerceptionOptions with;
+  PerceptionOptions without = with;
+  without.search_prior_stripe_line = false;
+  ExpectOptionMendsClutterFrame(c, with, without, -1.0, /*every_block_in_view=*/true);
 }
 
 // At 1.37 m a load box hangs over the middle block with its bottom edge just above the

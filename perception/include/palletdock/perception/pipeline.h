@@ -105,6 +105,11 @@ struct PerceptionOptions {
   double roi_n_sigma{3.0};
   int min_points{10};          ///< fewer stripe samples: too_few_points
   int max_lines{3};            ///< Radon lines searched for the stripe (surfaces at several ranges)
+  /// With a prior, the stripe's line on the pallet front at the prior's mean is searched
+  /// too, unless a Radon line runs within prior_line_merge_px of it over the front's
+  /// columns: loads' stripes before the pallet can pull every Radon line off the front's.
+  bool search_prior_stripe_line{true};
+  double prior_line_merge_px{2.0};
   /// A jump of forward distance between neighbours splits a segment when larger than
   /// this and than gate_sigmas stds of the two samples' range difference.
   double range_jump_m{0.03};
@@ -115,6 +120,9 @@ struct PerceptionOptions {
   /// (a side face, lit at a grazing angle, is dimmer than the front face).
   bool bend_amplitude_evidence{true};
   int max_column_gap{2};       ///< missing columns tolerated inside a segment
+  /// Drop a lone column whose range jumps from both neighbours (beyond the split's
+  /// threshold, the same way) while they agree: a peak's outlier, not a surface.
+  bool drop_lone_spikes{true};
   double min_segment_m{0.03};  ///< shorter segments cannot be a block's face
   double max_segment_m{0.25};
   double edge_min_strength{60.0};  ///< of the summed gradient (DN x rows)
@@ -153,6 +161,15 @@ struct PerceptionOptions {
   /// bevels' outer ends) as features of std stripe_end_sigma_px.
   bool stripe_end_features{true};
   double stripe_end_sigma_px{0.5};
+  /// The walk out to a stripe end crosses up to max_column_gap columns without a sample
+  /// on the block (no peak, a lone outlier dropped, another surface's peak); false: it
+  /// stops at the first.
+  bool stripe_end_across_gaps{true};
+  /// Where the stripe leaves the block's depth at its end (no sample within range_jump_m
+  /// of it in the next max_column_gap + 1 columns), an image edge read on that side
+  /// further out than the end by more than this is not the block's: the laser leaves the
+  /// block at its bevel's outer end. A large value turns this off.
+  double stripe_end_edge_gate_px{3.0};
   double log_missing_edge{-2.0};  ///< log P(no image edge at an assigned block's side)
   /// Evidence of a horizontal band of the image at each side of an assigned block or an
   /// occluder: a vertical edge is found there when the mean over the band's rows of
@@ -314,6 +331,7 @@ struct PerceptionDetails {
   std::vector<StripeLine> lines{};  ///< the Radon lines searched, strongest first, frame coordinates
   std::vector<StripePeak> peaks{};
   std::vector<Eigen::Vector2d> points_V{};  ///< triangulated peaks (NaN where above the horizon)
+  int dropped_spikes{0};  ///< lone outlier columns taken out of peaks (drop_lone_spikes)
   FrontLine front{};
   std::vector<Segment> segments{};
   std::vector<FrontFitResult> fits{};  ///< parallel to the observation's hypotheses

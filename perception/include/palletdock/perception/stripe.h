@@ -57,6 +57,13 @@ struct StripeLine {
   double RowAt(double u) const;
 };
 
+/// The stripe's line on the pallet front at a predicted pose (vehicle frame): through
+/// the images of the front's outer block corners on the laser plane. Not found when
+/// either is out of view. `u_end_px`, when given, receives the column of the second
+/// corner (the first is the line's u0_px).
+StripeLine PredictedStripeLine(const RangeCamera& camera, const PalletDescription& pallet, const Pose2& X_VP,
+                               double* u_end_px = nullptr);
+
 struct RadonOptions {
   double angle_min_rad{-6.0 * 3.14159265358979323846 / 180.0};
   double angle_max_rad{6.0 * 3.14159265358979323846 / 180.0};
@@ -174,7 +181,7 @@ struct PeakOptions {
   /// block reads at the block's place). Columns with one surface about the stripe are
   /// read as without it.
   double two_surface_min{20.0};
-  double two_surface_filtered_min{20.0};
+  double two_surface_filtered_min{10.0};
   /// The centre of gravity's split also needs: at least two_surface_neighbours of the
   /// column's four nearest columns (+-2, adjacent in the image) to see the same change
   /// (a surface boundary runs along the stripe, noise on the sides' few pixels does not;
@@ -184,6 +191,10 @@ struct PeakOptions {
   /// on a noisy sensor the thresholds rise with its noise (scenarios/paper.json: about
   /// 55 DN on the filtered levels against the default's 20).
   int two_surface_neighbours{2};
+  /// The filtered change (and its ratio to the green + blue's) is the mean over the
+  /// column and its neighbours within this many columns whose green + blue changes the
+  /// same way (0: the column's own).
+  int two_surface_average_px{2};
   double two_surface_noise_sigmas{6.0};
   void Validate(const std::string& name = "peaks") const;
 };
