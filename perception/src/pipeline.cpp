@@ -70,6 +70,7 @@ void PerceptionOptions::Validate(const std::string& name) const {
   positive("range_jump_m", range_jump_m);
   positive("prior_line_merge_px", prior_line_merge_px);
   positive("stripe_end_edge_gate_px", stripe_end_edge_gate_px);
+  positive("stripe_end_gate_max_range_sigma_m", stripe_end_gate_max_range_sigma_m);
   positive("min_segment_m", min_segment_m);
   positive("max_segment_m", max_segment_m);
   positive("width_sigma_m", width_sigma_m);
@@ -1448,7 +1449,12 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         if (!valid) continue;
         out.push_back({u_end, j, side, EdgeKind::kBevelOuter, options_.stripe_end_sigma_px});
         if (clear) {
-          bool runs_on = false;
+          // Trusted over an image edge only where the end sample's range is precise
+          // against the chamfer's depth, which decides whether a sample is on the block
+          // (a noisy sensor's walk stops short at samples scattered off it).
+          const double range_sd = std::sqrt(std::max(
+              0.0, camera_.PointCovariance({det.peaks[i].u_px, det.peaks[i].v_px}, 0.0, row_sigma(i))(0, 0)));
+          bool runs_on = !(range_sd <= options_.stripe_end_gate_max_range_sigma_m);
           for (int q = i + dir; q >= 0 && q < static_cast<int>(det.peaks.size()) &&
                                 std::abs(det.peaks[q].u_px - det.peaks[i].u_px) <= options_.max_column_gap + 1.5;
                q += dir)

@@ -620,8 +620,7 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
         df += all[ju].a - all[ju].b, dgb += all[ju].gb_a - all[ju].gb_b, ++m;
       }
       df /= static_cast<float>(m), dgb /= static_cast<float>(m);
-      const float f_min = std::max(ws.f_min, ws.f_noise / std::sqrt(static_cast<float>(m)));
-      if (std::abs(df) >= f_min && df / dgb < 2.0f) ws.sign[i] = gbs[i];
+      if (std::abs(df) >= std::max(ws.f_min, ws.f_noise) && df / dgb < 2.0f) ws.sign[i] = gbs[i];
     }
     surface_cache.push_back(std::move(ws));
     return surface_cache.back();

@@ -220,9 +220,9 @@ TEST(PeakEstimator, StripeJustUnderARedSurfaceKeepsItsRow) {
 
 // The centre of gravity's split needs a boundary running along the stripe and a step
 // above the sensor's noise. A load's edge in every fifth column alone is not split
-// (two_surface_neighbours); with each column by itself it is. Under 8 DN of noise per
-// channel (the filtered level's pixel noise about 20 DN), the 90 DN step over every
-// column is under six times the noise and not split (two_surface_noise_sigmas); without
+// (two_surface_neighbours); with each column by itself it is. Under 10 DN of noise per
+// channel (the filtered level's pixel noise about 25 DN), the 90 DN step over every
+// column is under four times the noise and not split (two_surface_noise_sigmas); without
 // that condition the noise splits it in most columns.
 TEST(PeakEstimator, IsolatedOrNoisyColumnsKeepOneLevel) {
   auto split = [](const std::vector<StripePeak>& peaks) {
@@ -236,7 +236,7 @@ TEST(PeakEstimator, IsolatedOrNoisyColumnsKeepOneLevel) {
   EXPECT_EQ(split_isolated, 0);
   EXPECT_GE(split_each, LoadEdgeFrame::kCols / 5 * 8 / 10);  // most of the 40 load columns
 
-  const LoadEdgeFrame noisy = RenderLoadEdge([](int) { return true; }, 8.0);
+  const LoadEdgeFrame noisy = RenderLoadEdge([](int) { return true; }, 10.0);
   PeakOptions no_gate;
   no_gate.two_surface_noise_sigmas = 0.0;
   const std::vector<StripePeak> gated = Peaks(noisy, PeakOptions{}), ungated = Peaks(noisy, no_gate);
@@ -277,9 +277,10 @@ TEST(PeakEstimator, SmallFilteredStepOverAFaceIsStillTwoSurfaces) {
   EXPECT_LT(split_without, n_without / 10);
   EXPECT_LT(without, -0.3);
 
-  // Under 2 DN of noise per channel the filtered change's noise gate (six times the
-  // pixels' noise) is near 29 DN for one column and 13 DN for the mean of five.
-  const LoadEdgeFrame noisy = RenderLoadEdge([](int) { return true; }, 2.0, 3, cv::Vec3b(60, 93, 134));
+  // Under 1.4 DN of noise per channel the filtered change's noise gate (four times the
+  // pixels' noise) is near the 17 DN step: column by column the sides' noise leaves some
+  // columns under it, unsplit and biased; their mean over five columns splits them all.
+  const LoadEdgeFrame noisy = RenderLoadEdge([](int) { return true; }, 1.4, 3, cv::Vec3b(60, 93, 134));
   PeakOptions own_column;
   own_column.two_surface_average_px = 0;
   auto split_of = [&](const PeakOptions& o) {
@@ -291,8 +292,8 @@ TEST(PeakEstimator, SmallFilteredStepOverAFaceIsStillTwoSurfaces) {
   const auto [split_avg, n_avg] = split_of(PeakOptions{});
   const auto [split_own, n_own] = split_of(own_column);
   std::printf("noisy: averaged %d of %d split, own column %d of %d\n", split_avg, n_avg, split_own, n_own);
-  EXPECT_GT(split_avg, n_avg * 8 / 10);
-  EXPECT_LT(split_own, n_own / 5);
+  EXPECT_GE(split_avg, n_avg * 95 / 100);
+  EXPECT_LE(split_own, n_own * 90 / 100);
 }
 
 }  // namespace

@@ -671,15 +671,18 @@ TEST(RenderedFrames, BoardCoveredOverABlockIsNotRead) {
 }
 
 // The stripe's peaks as read at stop 24: the filtered change between two surfaces
-// tested column by column against 20 DN, and lone outlier columns kept. The frames
+// tested column by column against 20 DN and six times the pixels' noise, and lone
+// outlier columns kept. The frames
 // below showed their option's case with these peaks; the peaks read since (the mean
-// change over five columns against 10 DN, lone outliers dropped) no longer split
+// change over five columns against 10 DN and four times the noise, lone outliers
+// dropped) no longer split
 // their faces' stripes, and no frame of the command's 1400 (200 layouts per range)
 // shows it.
 PerceptionOptions Stop24Peaks() {
   PerceptionOptions o;
   o.peaks.two_surface_filtered_min = 20.0;
   o.peaks.two_surface_average_px = 0;
+  o.peaks.two_surface_noise_sigmas = 6.0;
   o.drop_lone_spikes = false;
   return o;
 }
@@ -716,17 +719,16 @@ TEST(RenderedFrames, WornBlocksFlatFaceIsStillItsBlocks) {
   ExpectOptionMendsClutterFrame(c, with, without, -1.0, /*every_block_in_view=*/true);
 }
 
-// Frame 111 at 4 m with 200 layouts (`--frames 200 --scenes 200`): a load hides the
-// middle block; the outer blocks' segments span 32 and 31 of their 36 and 34 columns. The
-// fit of the two started from the front line through the samples kept (the middle halves
-// of the two short stripes, 16 columns each) ends in another minimum, 74 mm and 0.23 rad
-// off, 17 nats under; started from the two segments' common front line, fixed over the
-// blocks' 0.70 m, it ends 1 mm and 0.6 mrad off and is the best reading by 10 nats. (Over
-// that command's 1400 frames the common line mends 12 frames and loses 5: frames 6 and
-// 126 at 4 m, among others, are right from the old start and wrong from it.)
+// Frame 98 at 4 m with 200 layouts (`--frames 200 --scenes 200`): two loads hide the
+// middle block; the outer blocks' stripes are whole (32 and 35 columns). The fit of the
+// two started from the front line through the samples kept (the middle halves of the two
+// stripes, 16 and 17 columns, each line's direction uncertain by tens of mrad at 4 m)
+// ends in another minimum, 0.27 m and 0.65 rad off, 14 nats under; started from the two
+// segments' common front line, fixed over the blocks' 0.70 m, it ends 2 mm and 10 mrad
+// off and is the best reading by 28 nats.
 TEST(RenderedFrames, TwoBlocksFitStartsFromTheirCommonFrontLine) {
-  const ClutterFrame c(11101006, 100600111, {3.9991133386056741, 5.0131697073523603e-05, 0.0079175833903228007},
-                       {4.0214929776438257, -0.052396221156701145, -0.028353166786643548});
+  const ClutterFrame c(9801006, 100600098, {4.00196907195701, -0.00051145595875269146, 0.0047921665203429593},
+                       {3.9500849498661115, -0.0092263094663130648, 0.071555983070351478});
   PerceptionOptions with;
   PerceptionOptions without = with;
   without.start_heading_from_segment_lines = false;

@@ -168,8 +168,11 @@ struct PerceptionOptions {
   /// Where the stripe leaves the block's depth at its end (no sample within range_jump_m
   /// of it in the next max_column_gap + 1 columns), an image edge read on that side
   /// further out than the end by more than this is not the block's: the laser leaves the
-  /// block at its bevel's outer end. A large value turns this off.
+  /// block at its bevel's outer end. A large value turns this off. Only where the end
+  /// sample's range std is at most stripe_end_gate_max_range_sigma_m: on a noisy sensor
+  /// the walk to the end stops short at samples scattered off the chamfer's depth.
   double stripe_end_edge_gate_px{3.0};
+  double stripe_end_gate_max_range_sigma_m{0.005};
   double log_missing_edge{-2.0};  ///< log P(no image edge at an assigned block's side)
   /// Evidence of a horizontal band of the image at each side of an assigned block or an
   /// occluder: a vertical edge is found there when the mean over the band's rows of

@@ -188,14 +188,14 @@ struct PeakOptions {
   /// 0: each column by itself), and both changes to reach two_surface_noise_sigmas times
   /// the frame's pixel noise in that channel (the robust std of the differences between
   /// the two pixels of one side, over sqrt 2, over the frame's columns; 0: off), so that
-  /// on a noisy sensor the thresholds rise with its noise (scenarios/paper.json: about
-  /// 55 DN on the filtered levels against the default's 20).
+  /// on a noisy sensor the thresholds rise with its noise (scenarios/paper.json: 30-42
+  /// DN on the filtered levels against the default's 16-17, at 4 times).
   int two_surface_neighbours{2};
   /// The filtered change (and its ratio to the green + blue's) is the mean over the
   /// column and its neighbours within this many columns whose green + blue changes the
   /// same way (0: the column's own).
   int two_surface_average_px{2};
-  double two_surface_noise_sigmas{6.0};
+  double two_surface_noise_sigmas{4.0};
   void Validate(const std::string& name = "peaks") const;
 };
 
