@@ -101,6 +101,8 @@ int Run(const Options& o) {
     double row2 = 0.0;
     int rown = 0;
     std::vector<double> times;
+    int valid = 0;  // frames with a pose hypothesis; `errors` holds those whose best reading is one
+    nlohmann::json per_frame = nlohmann::json::array();  // the frames with a pose, in order
     std::mt19937_64 rng(trial);
     std::normal_distribution<double> n01(0.0, 1.0);
     for (int f = 0; f < o.frames; ++f) {
@@ -125,16 +127,30 @@ int Run(const Options& o) {
         ++rown;
       }
       if (!obs.HasPose()) continue;
+      ++valid;
       const PoseHypothesis& h = obs.hypotheses.front();
-      errors.emplace_back(h.X_VP.x - Xf.x, h.X_VP.y - Xf.y, WrapAngle(h.X_VP.theta - Xf.theta));
-      reported += h.covariance.diagonal().cwiseSqrt();
-      const Eigen::Vector3d e = errors.back();
-      nees += e.dot(h.covariance.ldlt().solve(e));
+      const Eigen::Vector3d e(h.X_VP.x - Xf.x, h.X_VP.y - Xf.y, WrapAngle(h.X_VP.theta - Xf.theta));
+      const double frame_nees = e.dot(h.covariance.ldlt().solve(e));
+      // A frame whose best reading is "none" (no block seen) reports no pose: its first
+      // hypothesis's error is no error of the pose readings.
+      if (!mission::NoneRanksFirst(obs)) {
+        errors.push_back(e);
+        reported += h.covariance.diagonal().cwiseSqrt();
+        nees += frame_nees;
+      }
       bool any_in_view = false;
       for (int j = 0; j < 3; ++j) any_in_view = any_in_view || mission::FaceInView(j, frame.truth);
       hidden += !any_in_view;
       none_first += mission::NoneRanksFirst(obs);
-      if (!mission::BestReadingIsTrue(obs, d, frame.truth)) {
+      const bool best_true = mission::BestReadingIsTrue(obs, d, frame.truth);
+      per_frame.push_back({{"frame", f},
+                           {"label", h.label},
+                           {"error", Xyt(e)},
+                           {"reported_std", Xyt(h.covariance.diagonal().cwiseSqrt())},
+                           {"nees", frame_nees},
+                           {"none_first", mission::NoneRanksFirst(obs)},
+                           {"best_true", best_true}});
+      if (!best_true) {
         ++misassociated;
         // With no block in view the true reading is "none", which perception offers.
         bool offered = !any_in_view && obs.none_log_likelihood.has_value();
@@ -143,12 +159,12 @@ int Run(const Options& o) {
         wrong += !mission::NoneRanksFirst(obs) && !mission::TrueAssociation(h, d, frame.truth, true);
       }
     }
-    const int valid = static_cast<int>(errors.size());
+    const int readings = static_cast<int>(errors.size());
     Eigen::Vector3d bias = Eigen::Vector3d::Zero(), sd = Eigen::Vector3d::Zero();
-    for (const auto& e : errors) bias += e / std::max(1, valid);
-    for (const auto& e : errors) sd += (e - bias).cwiseAbs2() / std::max(1, valid - 1);
+    for (const auto& e : errors) bias += e / std::max(1, readings);
+    for (const auto& e : errors) sd += (e - bias).cwiseAbs2() / std::max(1, readings - 1);
     sd = sd.cwiseSqrt();
-    reported /= std::max(1, valid);
+    reported /= std::max(1, readings);
     const Eigen::Vector3d model_sd = pred.Covariance(1).diagonal().cwiseSqrt();
     const Eigen::Vector3d crlb_sd = crlb.random.diagonal().cwiseSqrt();
     std::sort(times.begin(), times.end());
@@ -159,7 +175,7 @@ int Run(const Options& o) {
     const double hidden_rate = valid > 0 ? static_cast<double>(hidden) / valid : 0.0;
     const double none_first_rate = valid > 0 ? static_cast<double>(none_first) / valid : 0.0;
     const double row_rms = rown > 0 ? std::sqrt(row2 / rown) : 0.0;
-    nees /= std::max(1, valid);
+    nees /= std::max(1, readings);
     std::printf(
         "%5.2f %5d | %7.3f %7.3f %7.3f | %6.3f %6.3f %7.3f | %6.3f %6.3f %7.3f | %5.2f %5.2f %5.2f | %5.2f %5.2f %5.2f "
         "| %6.3f %6.3f %6.3f %6.3f %6.3f %6.3f | %6.2f | %6.2f\n",
@@ -171,6 +187,7 @@ int Run(const Options& o) {
     rows.push_back({{"range_m", r},
                     {"frames", o.frames},
                     {"valid", valid},
+                    {"pose_readings", readings},
                     {"bias", Xyt(bias)},
                     {"std", Xyt(sd)},
                     {"model_std", Xyt(model_sd)},
@@ -183,8 +200,9 @@ int Run(const Options& o) {
                     {"none_first_rate", none_first_rate},
                     {"nees_mean", nees},
                     {"row_rms_px", row_rms},
-                    {"median_time_s", median_ms * 1e-3}});
-    if (valid > 1) rs.push_back(r), sx.push_back(sd(0)), sy.push_back(sd(1)), st.push_back(sd(2));
+                    {"median_time_s", median_ms * 1e-3},
+                    {"frames_with_pose", std::move(per_frame)}});
+    if (readings > 1) rs.push_back(r), sx.push_back(sd(0)), sy.push_back(sd(1)), st.push_back(sd(2));
   }
   const double ex = LogSlope(rs, sx), ey = LogSlope(rs, sy), et = LogSlope(rs, st);
   std::printf("\nexponents of std against range: x %.2f, y %.2f, theta %.2f (seed: r^2, r, r^2.5)\n", ex, ey, et);
@@ -195,7 +213,8 @@ int Run(const Options& o) {
       " to the wrong block (a block in view left unassigned allowed); hidden = rate of frames with no block in\n"
       " view; none1 = rate of frames whose best reading is \"none\"; row px = rms\n"
       " stripe-row error of the block-face columns against the truth; ms = median processing time; NEES = mean\n"
-      " e^T P^-1 e of the best hypothesis with its reported covariance P, 3 when consistent)\n");
+      " e^T P^-1 e of the best hypothesis with its reported covariance P, 3 when consistent; bias, std, reported std\n"
+      " and NEES are over the frames whose best reading is a pose, not \"none\")\n");
   if (!o.json_out.empty()) {
     const nlohmann::json out{{"scenario", s.name},       {"frames", o.frames},
                              {"lateral_m", o.lateral_m}, {"yaw_rad", o.yaw_deg * kDeg},

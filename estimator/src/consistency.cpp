@@ -351,6 +351,11 @@ ConsistencyReport RunConsistency(const Scenario& scenario, const EstimatorOption
       }
       if (k == K - 1) {
         true_top_end += true_top ? 1 : 0;
+        TrialEnd end{t, options.seed + static_cast<std::uint64_t>(t), truth.head<2>().norm(), nees, best.weight,
+                     true_top, 0.0, static_cast<int>(mixture.components.size()), best.label};
+        for (const MixtureComponent& c : mixture.components)
+          if (IsTrueHistory(c.label, true_history)) end.true_weight += c.weight;
+        report.trial_ends.push_back(std::move(end));
         report.lost_trials += estimator.belief().lost ? 1 : 0;
         if (nees > outlier_nees) {
           ++report.final_outlier_trials;
@@ -441,6 +446,17 @@ std::string ConsistencyReportToJson(const ConsistencyReport& r) {
                           {"std", vec(w.std)},
                           {"label", w.label},
                           {"true_association", w.true_association}});
+  j["trial_ends"] = nlohmann::json::array();
+  for (const TrialEnd& e : r.trial_ends)
+    j["trial_ends"].push_back({{"trial", e.trial},
+                               {"seed", e.seed},
+                               {"distance_m", e.distance_m},
+                               {"nees", e.nees},
+                               {"top_weight", e.top_weight},
+                               {"true_association", e.true_association},
+                               {"true_weight", e.true_weight},
+                               {"components", e.components},
+                               {"label", e.label}});
   return j.dump(2);
 }
 

@@ -462,6 +462,38 @@ FrontFitResult FitPalletFront(const RangeCamera& camera, const PalletDescription
         if (!out.has_posture_covariance) out.posture_covariance.setZero();
       }
       if (!finite) out.calibration_sensitivity.setZero();
+      // Row errors shared by a block's samples (StripeSample::common_row_sigma_px,
+      // common_tilt_sigma_px): an offset a and an end-to-end tilt t move sample i's
+      // whitened residual by inv_row_i (a + t (u_i - u_mid) / span), the parameters by
+      // N^-1 J^T W of that; their covariance, the same at every frame of a posture, is
+      // added to the pose's and to the posture's.
+      {
+        Eigen::Matrix3d extra = Eigen::Matrix3d::Zero();
+        for (int j = 0; j < n_blocks; ++j) {
+          double u_lo = std::numeric_limits<double>::infinity(), u_hi = -u_lo, sa = 0.0, st = 0.0;
+          for (const StripeSample& smp : samples)
+            if (smp.block == j) {
+              u_lo = std::min(u_lo, smp.u_px), u_hi = std::max(u_hi, smp.u_px);
+              sa = std::max(sa, smp.common_row_sigma_px), st = std::max(st, smp.common_tilt_sigma_px);
+            }
+          if (!(sa > 0.0 || st > 0.0)) continue;
+          const double mid = 0.5 * (u_lo + u_hi), span = std::max(1.0, u_hi - u_lo);
+          Eigen::VectorXd ga = Eigen::VectorXd::Zero(n), gt = Eigen::VectorXd::Zero(n);
+          for (std::size_t i = 0; i < samples.size(); ++i) {
+            if (samples[i].block != j) continue;
+            const Eigen::Index row = static_cast<Eigen::Index>(i);
+            const Eigen::VectorXd g = w(row) * inv_row[i] * J.row(row).transpose();
+            ga += g;
+            gt += ((samples[i].u_px - mid) / span) * g;
+          }
+          const Eigen::VectorXd da = normal.solve(ga), dt = normal.solve(gt);
+          extra += sa * sa * da.head<3>() * da.head<3>().transpose() + st * st * dt.head<3>() * dt.head<3>().transpose();
+        }
+        if (extra.allFinite()) {
+          out.covariance += 0.5 * (extra + extra.transpose());
+          out.posture_covariance += 0.5 * (extra + extra.transpose());
+        }
+      }
       // d(pose)/d(true size): features drawn with a size off nominal by delta are the
       // fit's residuals moved by -J_s delta on the data rows (the priors stay at
       // nominal), so d(params)/d(delta) = (J^T W J)^-1 J^T W [J_s; 0].

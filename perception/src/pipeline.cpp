@@ -122,6 +122,10 @@ void PerceptionOptions::Validate(const std::string& name) const {
     throw ValidationError(name + ".below_stripe_window_fraction",
                           "must be in [0, 1] (" + FormatNumber(below_stripe_window_fraction) + ")");
   positive("background_step_min", background_step_min);
+  if (!(std::isfinite(stepped_row_sigma_px) && stepped_row_sigma_px >= 0.0))
+    throw ValidationError(name + ".stepped_row_sigma_px", "must be finite and >= 0 (" + std::to_string(stepped_row_sigma_px) + ")");
+  if (!(std::isfinite(stepped_tilt_sigma_px) && stepped_tilt_sigma_px >= 0.0))
+    throw ValidationError(name + ".stepped_tilt_sigma_px", "must be finite and >= 0 (" + std::to_string(stepped_tilt_sigma_px) + ")");
   if (background_step_gap_px < 1 || background_step_gap_px > 50)
     throw ValidationError(name + ".background_step_gap_px",
                           "must be in 1..50 (" + std::to_string(background_step_gap_px) + ")");
@@ -1111,9 +1115,11 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         u_min = s.u_left_px + trim;
         u_max = s.u_right_px - trim;
       }
+      const bool shared = stepped(k);
       for (int i = s.first; i <= s.last; ++i)
         if (det.peaks[i].u_px >= u_min && det.peaks[i].u_px <= u_max)
-          out.push_back({det.peaks[i].u_px, det.peaks[i].v_px, j});
+          out.push_back({det.peaks[i].u_px, det.peaks[i].v_px, j, shared ? options_.stepped_row_sigma_px : 0.0,
+                         shared ? options_.stepped_tilt_sigma_px : 0.0});
     }
     return out;
   };

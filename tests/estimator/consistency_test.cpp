@@ -94,6 +94,21 @@ TEST(Consistency, ConsiderFilterNeesLiesInTheNinetyFivePercentBand) {
   EXPECT_EQ(j["true_association_top_rate"].get<double>(), r.true_association_top_rate);
   ASSERT_EQ(j["steps"].size(), r.steps.size());
   EXPECT_EQ(j["steps"][2]["nees_top"].get<double>(), r.steps[2].nees_top);
+  // Every trial's end, in order; they add up to the report's end-of-trial figures.
+  ASSERT_EQ(r.trial_ends.size(), static_cast<std::size_t>(r.trials));
+  int true_top = 0, outliers = 0;
+  for (std::size_t t = 0; t < r.trial_ends.size(); ++t) {
+    const TrialEnd& e = r.trial_ends[t];
+    EXPECT_EQ(e.trial, static_cast<int>(t));
+    EXPECT_GE(e.true_weight, e.true_association ? e.top_weight - 1e-12 : 0.0);
+    EXPECT_LE(e.true_weight, 1.0 + 1e-12);
+    true_top += e.true_association;
+    outliers += e.nees > ChiSquareQuantile(0.999, 3.0);
+  }
+  EXPECT_EQ(true_top, static_cast<int>(std::lround(r.true_association_top_rate * r.trials)));
+  EXPECT_EQ(outliers, r.final_outlier_trials);
+  ASSERT_EQ(j["trial_ends"].size(), r.trial_ends.size());
+  EXPECT_EQ(j["trial_ends"][7]["nees"].get<double>(), r.trial_ends[7].nees);
 }
 
 // The same trials with the calibration term treated as independent between frames

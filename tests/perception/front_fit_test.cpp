@@ -4,6 +4,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -405,6 +406,65 @@ TEST(FrontFit, PostureCovarianceIsThePartThatFramesAtOnePostureDoNotAverageAway)
   // The cross range comes from the edges: averaged as if independent, its std would be
   // well below what the frames give.
   EXPECT_LT(std::sqrt(naive(1, 1) / sum2(1, 1)), 1.0 - tol);
+}
+
+// A stripe under a background step: every row of a block's face shifted by one offset
+// and tilted by one end-to-end difference, drawn once per frame with the stds the
+// samples carry (StripeSample::common_row_sigma_px, common_tilt_sigma_px), on top of
+// the per-sample noise. With one block alone the tilt turns the pose; the reported
+// covariance must hold it: over n frames the std of each pose component against the
+// reported one within 4 / sqrt(2 n); the same samples without the shared stds report a
+// theta std well under what the frames give.
+TEST(FrontFit, SharedRowErrorOfASteppedStripeIsInTheCovariance) {
+  const MeasurementModel m = Model();
+  const Pose2 truth{2.0, 0.05, 0.1};
+  const FrameView view = m.View(truth);
+  ASSERT_TRUE(view.all_blocks_visible) << view.reason;
+  const BlockView& bv = view.blocks.front();
+  const double sa = 0.3, st = 0.25;
+  const double u_lo = *std::min_element(bv.columns.begin(), bv.columns.end());
+  const double u_hi = *std::max_element(bv.columns.begin(), bv.columns.end());
+  const double mid = 0.5 * (u_lo + u_hi), span = u_hi - u_lo;
+  const int n = 300;
+  std::mt19937_64 rng(57);
+  std::normal_distribution<double> unit(0.0, 1.0);
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d sum2 = Eigen::Matrix3d::Zero(), reported = Eigen::Matrix3d::Zero(), plain = Eigen::Matrix3d::Zero(),
+                  posture = Eigen::Matrix3d::Zero();
+  for (int i = 0; i < n; ++i) {
+    const double a = sa * unit(rng), t = st * unit(rng);
+    std::vector<StripeSample> s, s_plain;
+    std::vector<EdgeFeature> e;
+    for (std::size_t j = 0; j < bv.columns.size(); ++j) {
+      const double sigma = m.noise().RowSigmaPx(m.camera().OpticalDepth(bv.points_V[j]));
+      const double v = bv.rows[j] + a + t * (bv.columns[j] - mid) / span + sigma * unit(rng);
+      s.push_back({bv.columns[j], v, bv.block, sa, st});
+      s_plain.push_back({bv.columns[j], v, bv.block});
+    }
+    for (int k = 0; k < 2; ++k)
+      e.push_back({bv.edge_uv[k].x() + m.noise().EdgeSigmaPx(m.camera().OpticalDepth(bv.edge_V[k])) * unit(rng),
+                   bv.block, k, EdgeKind::kOuterCorner});
+    const FrontFitResult r = FitPalletFront(m.camera(), m.pallet(), m.noise(), s, e, truth);
+    const FrontFitResult rp = FitPalletFront(m.camera(), m.pallet(), m.noise(), s_plain, e, truth);
+    ASSERT_EQ(r.status, FrontFitStatus::kOk) << r.message;
+    ASSERT_EQ(rp.status, FrontFitStatus::kOk) << rp.message;
+    // The shared stds change what is reported, not the estimate.
+    ASSERT_NEAR(r.X_VP.theta, rp.X_VP.theta, 1e-12);
+    const Eigen::Vector3d err(r.X_VP.x - truth.x, r.X_VP.y - truth.y, WrapAngle(r.X_VP.theta - truth.theta));
+    sum += err;
+    sum2 += err * err.transpose();
+    reported += r.covariance / n;
+    plain += rp.covariance / n;
+    posture += (r.posture_covariance - rp.posture_covariance) / n;
+  }
+  const Eigen::Vector3d mean = sum / n;
+  const Eigen::Matrix3d cov = (sum2 - n * mean * mean.transpose()) / (n - 1);
+  const double tol = 4.0 / std::sqrt(2.0 * n);
+  for (int k = 0; k < 3; ++k)
+    EXPECT_NEAR(std::sqrt(reported(k, k) / cov(k, k)), 1.0, tol) << "component " << k;
+  EXPECT_LT(std::sqrt(plain(2, 2) / cov(2, 2)), 1.0 - tol);
+  // The shared error stays while the vehicle stands: the posture's part grows by it.
+  EXPECT_NEAR(posture(2, 2), reported(2, 2) - plain(2, 2), 1e-9 * reported(2, 2));
 }
 
 TEST(FrontFit, ReportsUnobservableWhenOneBlockFaceHasNoEdges) {

@@ -193,6 +193,20 @@ struct WorstStop {
   bool true_association{false};
 };
 
+/// How one trial ended: its last stop's top component, and how much of the mixture's
+/// weight the true association histories hold there (0 when none survived).
+struct TrialEnd {
+  int trial{0};
+  std::uint64_t seed{0};
+  double distance_m{0.0};   ///< true distance at the last stop
+  double nees{0.0};         ///< of the top component
+  double top_weight{0.0};
+  bool true_association{false};  ///< the top component's history is a true one
+  double true_weight{0.0};  ///< summed weight of the components with a true history
+  int components{0};
+  std::string label{};      ///< the top component's association history
+};
+
 struct ConsistencyReport {
   std::vector<StepStatistics> steps{};
   int trials{0};
@@ -217,6 +231,8 @@ struct ConsistencyReport {
   double nees_true_association_mean{0.0};
   /// The options.worst largest NEES values over all stops and trials, largest first.
   std::vector<WorstStop> worst{};
+  /// Every trial's end, in trial order.
+  std::vector<TrialEnd> trial_ends{};
 };
 
 /// Runs options.trials seeded trials (trial t uses mt19937_64(seed + t)): the

@@ -33,6 +33,13 @@ struct StripeSample {
   double u_px{0.0};
   double v_px{0.0};
   int block{0};  ///< index into PalletDescription::front_blocks
+  /// A row error every sample of this block shares (> 0: its std, px): the rows of a
+  /// stripe under a background step are shifted together, which the per-sample noise
+  /// does not hold. The fit's covariance adds what it moves the pose by.
+  double common_row_sigma_px{0.0};
+  /// And a tilt shared the same way: the std of the difference between the shared row
+  /// errors at the block's two outermost samples, linear between them.
+  double common_tilt_sigma_px{0.0};
 };
 
 /// Which physical point of a block's vertical edge an image edge is taken to be.

@@ -249,6 +249,12 @@ struct PerceptionOptions {
   int background_step_gap_px{4};
   int background_step_rows{3};
   double background_step_min{20.0};
+  /// Where such a stripe is kept (no other block's is clean: a lone block, or every one
+  /// stepped), its rows' shared error is fitted as its own: an offset and an end-to-end
+  /// tilt with these stds (StripeSample::common_row_sigma_px, common_tilt_sigma_px), as
+  /// measured on block faces under a step against the frames' truth (docs/perception.md).
+  double stepped_row_sigma_px{0.3};
+  double stepped_tilt_sigma_px{0.25};
   bool below_stripe_evidence{true};
   int below_stripe_clearance_px{4};
   int below_stripe_min_rows{4};
