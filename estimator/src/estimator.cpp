@@ -143,6 +143,8 @@ bool EstimatorOptions::IsValid(std::string* error) const {
     os << "contradiction_nats: must be finite and > 0 (" << contradiction_nats << ")";
   else if (!(std::isfinite(contradiction_prior_inflation) && contradiction_prior_inflation >= 0.0))
     os << "contradiction_prior_inflation: must be finite and >= 0 (" << contradiction_prior_inflation << ")";
+  else if (!(contradiction_max_offset_m > 0.0))
+    os << "contradiction_max_offset_m: must be > 0 (" << contradiction_max_offset_m << ")";
   else if (systematic != SystematicNoise::kIgnore && systematic != SystematicNoise::kWhite &&
            systematic != SystematicNoise::kConsider)
     os << "systematic: unknown treatment (" << static_cast<int>(systematic) << ")";
@@ -538,12 +540,15 @@ UpdateSummary Estimator::Update(const Observation& o) {
     bool contradicted = o.status == ObservationStatus::kOk && !none_likelier && !accepted[best] &&
                         best_accepted < o.hypotheses[best].log_likelihood - options_.contradiction_nats;
     // ... and within the gate of the track with its std multiplied by
-    // contradiction_prior_inflation: a reading a block spacing away is no contradiction.
+    // contradiction_prior_inflation, and within contradiction_max_offset_m of its mean: a
+    // reading a block spacing away is no contradiction.
     const Gaussian3 track = next.belief.mixture.MomentMatched();
     const double k2 = options_.contradiction_prior_inflation * options_.contradiction_prior_inflation;
     if (contradicted) {
       const Gaussian3 g{track.mean, Symmetric(k2 * track.covariance + o.hypotheses[best].covariance)};
-      contradicted = g.Mahalanobis2(o.hypotheses[best].X_VP.Vector()) <= gate_d2_;
+      contradicted = g.Mahalanobis2(o.hypotheses[best].X_VP.Vector()) <= gate_d2_ &&
+                     (o.hypotheses[best].X_VP.Vector().head<2>() - track.mean.head<2>()).norm() <=
+                         options_.contradiction_max_offset_m;
     }
     if (contradicted) {
       ++next.contradicted_streak;

@@ -36,6 +36,9 @@ void PalletDescription::Validate(const std::string& name) const {
   positive("width_m", width_m);
   if (!std::isfinite(wear_sigma_m) || wear_sigma_m < 0.0 || wear_sigma_m >= 0.02)
     throw ValidationError(name + ".wear_sigma_m", "must be in [0, 0.02) (" + std::to_string(wear_sigma_m) + ")");
+  if (!(load_cover_probability > 0.0 && load_cover_probability < 1.0))
+    throw ValidationError(name + ".load_cover_probability",
+                          "must be in (0, 1) (" + std::to_string(load_cover_probability) + ")");
   if (row_x_m.empty() || row_x_m.front() != 0.0)
     throw ValidationError(name + ".row_x_m", "the first block row must be at x = 0 (the front face)");
   for (std::size_t i = 1; i < row_x_m.size(); ++i)

@@ -287,6 +287,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
     c.Number("length_m", &p.length_m);
     c.Number("width_m", &p.width_m);
     c.Number("wear_sigma_m", &p.wear_sigma_m);
+    c.Number("load_cover_probability", &p.load_cover_probability);
   });
   r.Object("vehicle", [&](Reader& c) {
     VehicleParams& v = s.vehicle;
@@ -375,7 +376,7 @@ std::string ScenarioToJson(const Scenario& s) {
        {{"blocks", blocks}, {"block_height_m", s.pallet.block_height_m}, {"block_depth_m", s.pallet.block_depth_m},
         {"row_x_m", s.pallet.row_x_m}, {"deck_thickness_m", s.pallet.deck_thickness_m},
         {"length_m", s.pallet.length_m}, {"width_m", s.pallet.width_m},
-        {"wear_sigma_m", s.pallet.wear_sigma_m}}},
+        {"wear_sigma_m", s.pallet.wear_sigma_m}, {"load_cover_probability", s.pallet.load_cover_probability}}},
       {"vehicle",
        {{"wheelbase_m", v.wheelbase_m}, {"min_turn_radius_m", v.min_turn_radius_m},
         {"speed_forward_mps", v.speed_forward_mps}, {"speed_reverse_mps", v.speed_reverse_mps},

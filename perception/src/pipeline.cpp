@@ -88,9 +88,9 @@ void PerceptionOptions::Validate(const std::string& name) const {
   positive("coplanar_sigma_m", coplanar_sigma_m);
   positive("parallel_sigma_rad", parallel_sigma_rad);
   positive("occluder_depth_span_m", occluder_depth_span_m);
-  if (!std::isfinite(log_occluder_prior) || log_occluder_prior > 0.0)
+  if (!std::isnan(log_occluder_prior) && (!std::isfinite(log_occluder_prior) || log_occluder_prior > 0.0))
     throw ValidationError(name + ".log_occluder_prior",
-                          "must be a log-probability <= 0 (" + std::to_string(log_occluder_prior) + ")");
+                          "must be NaN (the pallet's) or a log-probability <= 0 (" + std::to_string(log_occluder_prior) + ")");
   if (!std::isfinite(edge_systematic_px) || edge_systematic_px < 0.0)
     throw ValidationError(name + ".edge_systematic_px", "must be >= 0 (" + std::to_string(edge_systematic_px) + ")");
   if (!(max_segment_m > min_segment_m))
@@ -205,6 +205,8 @@ Perception::Perception(const CameraParams& camera, const PalletDescription& pall
   // the options set the fit's priors themselves.
   if (options_.fit.width_prior_sigma_m == 0.0) options_.fit.width_prior_sigma_m = pallet_.wear_sigma_m;
   if (options_.fit.bevel_prior_sigma_m == 0.0) options_.fit.bevel_prior_sigma_m = pallet_.wear_sigma_m;
+  // And a block hidden behind a hanging load with the pallets' rate of that.
+  if (std::isnan(options_.log_occluder_prior)) options_.log_occluder_prior = std::log(pallet_.load_cover_probability);
   options_.Validate();
 }
 

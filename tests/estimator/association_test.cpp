@@ -397,6 +397,34 @@ TEST(Association, ContradictingFramesAtTwoPosturesRestartTheTrack) {
   }
 }
 
+// A track of 6 mm std, a block spacing away from the likeliest reading of two frames: the
+// gate of the track with its std multiplied by 30 (18 cm) holds that reading, but a
+// reading further than contradiction_max_offset_m (half the spacing) from the track is no
+// contradiction (clutter study trial seed 177 restarted onto a block read as its
+// neighbour's twice over, 0.7 m to the side, and docked there). Without the bound the
+// track restarts.
+TEST(Association, ReadingABlockSpacingAwayIsNoContradictionOfAWideTrack) {
+  const Eigen::Matrix3d R_wide = Eigen::Vector3d(3.6e-5, 3.6e-5, 3.6e-5).asDiagonal();
+  const Gaussian3 prior{{3.0, 0.0, 0.0}, R_wide};
+  for (const bool bounded : {true, false}) {
+    EstimatorOptions o = KeepEveryComponent();
+    if (!bounded) o.contradiction_max_offset_m = std::numeric_limits<double>::infinity();
+    Estimator est(o, prior);
+    const TwoPostures r = UpdateAtTwoPostures(&est, 1e-10, [&](const Gaussian3& track) {
+      return std::vector<PoseHypothesis>{{Pose2::FromVector(track.mean), R_wide, -5.0, "L-_-_", {}},
+                                         {{track.mean.x(), track.mean.y() + 0.35, track.mean.z()}, R_wide, 5.0, "_-M-_", {}}};
+    });
+    EXPECT_EQ(r.first.gated, 1) << r.first.message;
+    if (bounded) {
+      EXPECT_EQ(r.second.outcome, UpdateSummary::Outcome::kUpdated) << r.second.message;
+      EXPECT_NEAR(est.belief().mixture.MomentMatched().mean.y(), 0.0, 1e-3);
+    } else {
+      ASSERT_EQ(r.second.outcome, UpdateSummary::Outcome::kReinitialised) << r.second.message;
+      EXPECT_NEAR(est.belief().mixture.MomentMatched().mean.y(), 0.35, 0.01);
+    }
+  }
+}
+
 // The options are checked.
 TEST(Association, ContradictionOptionsOutOfRangeAreNamed) {
   auto error_of = [](const EstimatorOptions& o) {
@@ -413,6 +441,9 @@ TEST(Association, ContradictionOptionsOutOfRangeAreNamed) {
   o = {};
   o.contradiction_prior_inflation = std::numeric_limits<double>::infinity();
   EXPECT_EQ(error_of(o).rfind("contradiction_prior_inflation:", 0), 0u) << error_of(o);
+  o = {};
+  o.contradiction_max_offset_m = 0.0;
+  EXPECT_EQ(error_of(o).rfind("contradiction_max_offset_m:", 0), 0u) << error_of(o);
   o = {};
   o.lost_prior_inflation = -1.0;
   EXPECT_EQ(error_of(o).rfind("lost_prior_inflation:", 0), 0u) << error_of(o);

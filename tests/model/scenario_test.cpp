@@ -77,6 +77,11 @@ TEST(Scenario, ShippedWornPalletModelsTheWearItRenders) {
   EXPECT_DOUBLE_EQ(ParseScenario("{}", "inline").pallet.wear_sigma_m, 0.0);
   EXPECT_EQ(ErrorOf(R"({"pallet": {"wear_sigma_m": -0.001}})"),
             "s.json: pallet.wear_sigma_m: must be in [0, 0.02) (-0.001000)");
+  // The rate of blocks hidden behind hanging loads: 0.01 unless said, a quarter in clutter.
+  EXPECT_DOUBLE_EQ(d.pallet.load_cover_probability, 0.01);
+  EXPECT_DOUBLE_EQ(c.pallet.load_cover_probability, 0.25);
+  EXPECT_EQ(ErrorOf(R"({"pallet": {"load_cover_probability": 0}})"),
+            "s.json: pallet.load_cover_probability: must be in (0, 1) (0.000000)");
 }
 
 TEST(Scenario, BadJsonAndMissingFileAreReported) {

@@ -453,6 +453,14 @@ void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOp
   ExpectOptionMendsClutterFrame(ClutterFrame(k, truth, scenario), with, without, min_dx_m, every_block_in_view);
 }
 
+// The prior of a block hidden behind a hanging load that the frames below were read with
+// when found: a pallet description's default rate, 0.01. scenarios/clutter.json's
+// pallets carry hanging loads before a quarter of their blocks (load_cover_probability
+// 0.25), and at that rate the prior alone reads several of these frames right whichever
+// evidence is off, and two of the middle block alone as "none" (docs/perception.md step
+// 11). Each test below shows its own evidence at the default rate.
+const double kLoadlessOccluderPrior = std::log(0.01);
+
 // Boxes hang before the left and middle blocks; without the occluder explanation the box
 // before the middle block is taken for it alone.
 TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
@@ -466,6 +474,33 @@ TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
                                 without, 0.03);
 }
 
+// Frame 136 at 3 m of `palletdock accuracy --scenario scenarios/clutter.json --frames 200
+// --scenes 200`: loads hang 2-6 cm before the middle and right blocks, and only the left
+// block is in view. At the clutter pallets' rate of hanging loads
+// (pallet.load_cover_probability 0.25, the options' prior left NaN) the left block alone
+// is the best reading; at a loadless pallet's 0.01 the loads are taken for the middle and
+// right blocks and x is 15 mm off against a std of 0.7 mm.
+TEST(RenderedFrames, PalletsRateOfHangingLoadsIsTheOccludersPrior) {
+  const ClutterFrame c(13601004, 100400136, {2.9998371928064689, 0.0015818638920802632, -0.0081182479679019308},
+                       {2.979457459278084, -0.026348677403722692, -0.040502380695978654});
+  ASSERT_DOUBLE_EQ(c.scenario.pallet.load_cover_probability, 0.25);
+  const PerceptionOptions with;
+  ASSERT_TRUE(std::isnan(with.log_occluder_prior));
+  PerceptionOptions without = with;
+  without.log_occluder_prior = kLoadlessOccluderPrior;
+  ExpectOptionMendsClutterFrame(c, with, without, 0.01);
+  // NaN is the pallet's rate: the same hypotheses as its log set explicitly.
+  PerceptionOptions set = with;
+  set.log_occluder_prior = std::log(0.25);
+  PerceptionDetails d_nan, d_set;
+  const Observation a = c.Read(with, &d_nan), b = c.Read(set, &d_set);
+  ASSERT_EQ(a.hypotheses.size(), b.hypotheses.size());
+  for (std::size_t i = 0; i < a.hypotheses.size(); ++i) {
+    EXPECT_EQ(a.hypotheses[i].label, b.hypotheses[i].label);
+    EXPECT_DOUBLE_EQ(a.hypotheses[i].log_likelihood, b.hypotheses[i].log_likelihood);
+  }
+}
+
 // A load box hangs in front of the pallet, flush with its front and as wide as a block,
 // where the middle block would be (the middle and right blocks are hidden). Its sides'
 // edges continue up over the deck's front board, which a block's do not: with that
@@ -473,6 +508,7 @@ TEST(RenderedFrames, LoadHangingJustInFrontOfTheBlocksIsTheirOccluder) {
 // middle block and the pose is 2 cm off.
 TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
   PerceptionOptions with;
+  with.log_occluder_prior = kLoadlessOccluderPrior;  // the clutter pallets' rate mends or breaks it (above)
   with.appearance_evidence = false;  // the deck's board alone (appearance mends this frame too, below)
   with.below_stripe_evidence = false;  // and so does the box's bottom edge
   with.above_stripe_evidence = false;  // and its face above the stripe
@@ -493,6 +529,7 @@ TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
 // appearance evidence the left block alone is again the answer.
 TEST(RenderedFrames, LoadsAppearanceTellsItFromABlock) {
   PerceptionOptions with;
+  with.log_occluder_prior = kLoadlessOccluderPrior;  // the clutter pallets' rate mends or breaks it (above)
   with.deck_band_evidence = false;
   with.below_stripe_evidence = false;
   with.above_stripe_evidence = false;
@@ -566,6 +603,7 @@ TEST(RenderedFrames, WithEveryBlockHiddenNoBlockSeenIsTheTrueReading) {
 // shows. With that evidence the left and right blocks alone are the answer.
 TEST(RenderedFrames, LoadsBottomEdgeBelowTheStripeTellsItFromABlock) {
   PerceptionOptions with;
+  with.log_occluder_prior = kLoadlessOccluderPrior;  // the clutter pallets' rate mends or breaks it (above)
   with.peaks.two_surface_min = 0.0;  // the two-surface peaks mend this frame too
   with.above_stripe_evidence = false;  // and so does the box's face above the stripe
   with.deck_near_half_window_px = with.band_edge_half_window_px;  // and so does the board read near the side
@@ -585,6 +623,7 @@ TEST(RenderedFrames, LoadsBottomEdgeBelowTheStripeTellsItFromABlock) {
 // on unbroken to its top. With that evidence the outer two blocks alone are the answer.
 TEST(RenderedFrames, LoadsFaceRunningOnOverTheDeckTellsItFromABlock) {
   PerceptionOptions with;
+  with.log_occluder_prior = kLoadlessOccluderPrior;  // the clutter pallets' rate mends or breaks it (above)
   PerceptionOptions without = with;
   without.above_stripe_evidence = false;
   ExpectOptionMendsClutterFrame(103, {2.6035684020475998, -0.10571105369923639, -0.64578648576048536 * kDeg}, with,
@@ -643,6 +682,7 @@ TEST(RenderedFrames, NeighboursSidesOverTheBoardAreNotTheBlocksOwn) {
   const ClutterFrame c(1201005, 100500012, {3.502913693081938, 0.0016521589458210525, -0.0003288981933049815},
                        {3.556588412039253, 0.010173335518650378, 0.019029867859643421});
   PerceptionOptions with;
+  with.log_occluder_prior = kLoadlessOccluderPrior;  // the clutter pallets' rate mends or breaks it (above)
   PerceptionOptions without = with;  // found or not within the whole window, as before
   without.deck_near_half_window_px = without.band_edge_half_window_px;
   without.deck_edge_rate_block = 0.05;
@@ -699,6 +739,7 @@ TEST(RenderedFrames, EdgePastASplitSegmentsEndIsItsOwnSide) {
   const ClutterFrame c(3301002, 100200033, {2.0009002147204211, 0.00027505309532564401, -0.0059680174024750281},
                        {2.031646409868106, 0.023500420553436766, -0.013928972040713227});
   PerceptionOptions with;
+  with.log_occluder_prior = kLoadlessOccluderPrior;  // the clutter pallets' rate mends or breaks it (above)
   PerceptionOptions without = with;
   without.deck_far_own_where_surface_runs_on = false;
   ExpectOptionMendsClutterFrame(c, with, without, -1.0);

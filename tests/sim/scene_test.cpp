@@ -166,5 +166,39 @@ TEST(SceneWear, BlockWidthsAndBevelsScatterWithTheConfiguredSigma) {
   EXPECT_NEAR(std::sqrt(ss_b / n), 0.003, 0.055 * 0.003);
 }
 
+// scenarios/clutter.json tells perception that a quarter of the front blocks in view are
+// hidden behind a load hanging over the front edge into the laser plane
+// (pallet.load_cover_probability 0.25: per slot, half the boxes overhang and half of
+// those hang below the plane). The scenes its simulator draws cover them at that rate:
+// over 1000 scenes, a load's section over at least half a block's width, its face
+// within 0.1 m in front of the block's. 3000 blocks, the slots drawn independently:
+// within 4 binomial stds.
+TEST(SceneLoads, HangingLoadsCoverTheBlocksAtTheRateTheScenarioTellsPerception) {
+  const Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
+  const int scenes = 1000;
+  int covered = 0, blocks = 0;
+  for (int k = 0; k < scenes; ++k) {
+    const Scene scene(s, 40000 + k);
+    for (const TrueBlock& b : scene.TrueBlocks()) {
+      if (b.row != 0) continue;
+      ++blocks;
+      for (const Prism& p : scene.LaserSection()) {
+        if (p.edge_labels.empty() || p.edge_labels.front() != SurfaceLabel::kLoad) continue;
+        double x0 = 1e9, y0 = 1e9, y1 = -1e9;
+        for (const Eigen::Vector2d& v : p.outline_P) x0 = std::min(x0, v.x()), y0 = std::min(y0, v.y()), y1 = std::max(y1, v.y());
+        const double overlap = std::min(y1, b.left_y_m) - std::max(y0, b.right_y_m);
+        if (2.0 * overlap >= b.width_m() && x0 <= b.front_x_m && x0 > b.front_x_m - 0.1) {
+          ++covered;
+          break;
+        }
+      }
+    }
+  }
+  ASSERT_EQ(blocks, 3 * scenes);
+  const double q = s.pallet.load_cover_probability;
+  EXPECT_DOUBLE_EQ(q, 0.25);
+  EXPECT_NEAR(static_cast<double>(covered) / blocks, q, 4.0 * std::sqrt(q * (1.0 - q) / blocks));
+}
+
 }  // namespace
 }  // namespace palletdock::sim

@@ -124,6 +124,12 @@ struct EstimatorOptions {
   int reinitialise_after_contradicted{2};
   double contradiction_nats{5.0};
   double contradiction_prior_inflation{30.0};
+  /// ... and a likeliest reading whose position lies further than this from the track's
+  /// mean contradicts nothing, whatever the track's std: half the pallet's 0.35 m block
+  /// spacing, so that a block read as its neighbour (what the mixture's association
+  /// hypotheses are for) never restarts a track, which the inflated gate alone allows
+  /// once the track's lateral std passes a few millimetres. +inf: no bound.
+  double contradiction_max_offset_m{0.175};
   SystematicNoise systematic{SystematicNoise::kConsider};
   /// Extra process noise added per second of prediction, diagonal (m^2/s, m^2/s, rad^2/s).
   Eigen::Vector3d process_noise_per_s{Eigen::Vector3d::Zero()};

@@ -35,6 +35,13 @@ struct PalletDescription {
   /// bevels it sees with this prior; 0 takes the nominal sizes as exact. The simulator's
   /// scene.wear_sigma_m is what it renders, kept apart so that a study can mismatch them.
   double wear_sigma_m{0.0};
+  /// The probability that a front block in view is hidden behind a load's face hanging
+  /// over the pallet's front edge into the laser plane, in the pallets the system meets
+  /// (loaded or not, how far loads overhang). Perception takes its log as the prior of
+  /// reading a block as hidden by a block-sized surface standing just in front of it,
+  /// unless its options set that prior themselves. The simulator's scene.load_* are what
+  /// it renders, kept apart as the wear is.
+  double load_cover_probability{0.01};
 
   /// @throws ValidationError naming the field if a size is not positive, blocks overlap
   /// or a bevel is not smaller than half a block.

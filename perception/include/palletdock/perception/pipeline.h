@@ -48,6 +48,7 @@
 
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -151,8 +152,9 @@ struct PerceptionOptions {
   double occluder_depth_span_m{0.10};
   /// log P(a block in view is hidden behind a block-sized surface standing within
   /// occluder_depth_span_m in front of it) (log_occluded is for the surfaces that
-  /// the block's own face cannot explain).
-  double log_occluder_prior{-4.6};
+  /// the block's own face cannot explain). NaN: the log of the pallet description's
+  /// load_cover_probability (0.01 unless the scenario says otherwise).
+  double log_occluder_prior{std::numeric_limits<double>::quiet_NaN()};
   double log_missed_bevel{-0.7};  ///< log P(a bevel's outer edge is not found) (a dark bevel often is not)
   /// A block side with one image edge: fit it as either end of the bevel
   /// (EdgeKind::kEitherEnd) instead of choosing one reading per hypothesis.
