@@ -456,9 +456,10 @@ void ExpectOptionMendsClutterFrame(int k, const Pose2& truth, const PerceptionOp
 // The prior of a block hidden behind a hanging load that the frames below were read with
 // when found: a pallet description's default rate, 0.01. scenarios/clutter.json's
 // pallets carry hanging loads before a quarter of their blocks (load_cover_probability
-// 0.25), and at that rate the prior alone reads several of these frames right whichever
-// evidence is off, and two of the middle block alone as "none" (docs/perception.md step
-// 11). Each test below shows its own evidence at the default rate.
+// 0.25), and at that rate the prior alone reads five of these frames right whichever
+// evidence is off, and in one (the middle block alone at 3.5 m) "none" ranks first
+// (docs/perception.md step 11). Each test below shows its own evidence at the default
+// rate.
 const double kLoadlessOccluderPrior = std::log(0.01);
 
 // Boxes hang before the left and middle blocks; without the occluder explanation the box
