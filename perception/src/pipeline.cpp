@@ -1097,8 +1097,10 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   };
   auto flat_samples = [&](const std::vector<int>& seg_of_block, const Pose2* X) {
     std::vector<StripeSample> out;
-    // A stripe under a background step is left out when another block's is clean.
-    const bool any_clean = std::any_of(seg_of_block.begin(), seg_of_block.end(),
+    // A stripe under a background step carries its shared row error; with
+    // stepped_stripe_left_out it is left out instead when another block's is clean.
+    const bool any_clean = options_.stepped_stripe_left_out &&
+                           std::any_of(seg_of_block.begin(), seg_of_block.end(),
                                        [&](int k) { return k >= 0 && !stepped(k); });
     for (int j = 0; j < n_blocks; ++j) {
       const int k = seg_of_block[j];

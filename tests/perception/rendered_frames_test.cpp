@@ -485,8 +485,11 @@ TEST(RenderedFrames, PalletsRateOfHangingLoadsIsTheOccludersPrior) {
   const ClutterFrame c(13601004, 100400136, {2.9998371928064689, 0.0015818638920802632, -0.0081182479679019308},
                        {2.979457459278084, -0.026348677403722692, -0.040502380695978654});
   ASSERT_DOUBLE_EQ(c.scenario.pallet.load_cover_probability, 0.25);
-  const PerceptionOptions with;
+  PerceptionOptions with;
   ASSERT_TRUE(std::isnan(with.log_occluder_prior));
+  // As found: a stepped stripe left out of the fit (that of the load read as the right
+  // block). Kept with its shared row error, the lone left block is read at 0.01 too.
+  with.stepped_stripe_left_out = true;
   PerceptionOptions without = with;
   without.log_occluder_prior = kLoadlessOccluderPrior;
   ExpectOptionMendsClutterFrame(c, with, without, 0.01);
@@ -772,6 +775,9 @@ TEST(RenderedFrames, TwoBlocksFitStartsFromTheirCommonFrontLine) {
   const ClutterFrame c(9801006, 100600098, {4.00196907195701, -0.00051145595875269146, 0.0047921665203429593},
                        {3.9500849498661115, -0.0092263094663130648, 0.071555983070351478});
   PerceptionOptions with;
+  // As found, at stop 26: a stepped stripe left out of the fit. With it kept (carrying its
+  // shared row error) the start from the kept samples' line ends near the truth too.
+  with.stepped_stripe_left_out = true;
   PerceptionOptions without = with;
   without.start_heading_from_segment_lines = false;
   ExpectOptionMendsClutterFrame(c, with, without, -1.0, /*every_block_in_view=*/true);
@@ -949,27 +955,30 @@ TEST(RenderedFrames, PriorsStripeLineIsSearchedToo) {
 
 // At 1.37 m a load box hangs over the middle block with its bottom edge just above the
 // stripe: the step in the background pulls the middle block's stripe rows up by 0.47 px
-// along the whole face (clean faces: within 0.03 px), and with the right block's stripe
-// the fit's heading is 12 mrad off against a std of 0.6 mrad. Left out of the fit, that
-// stripe no longer biases the pose, and the covariance (the right block's stripe and both
-// blocks' edges) holds the error.
-TEST(RenderedFrames, StripeUnderABackgroundStepIsLeftOutOfTheFit) {
+// along the whole face (clean faces: within 0.03 px), and read as noise, with the right
+// block's stripe, the fit's heading is 12 mrad off against a std of 0.6 mrad. With that
+// stripe's shared row error (an offset and a tilt) in the fit, or with the stripe left
+// out (stepped_stripe_left_out, stops 22-26), the covariance holds the error.
+TEST(RenderedFrames, StripeUnderABackgroundStepCarriesItsSharedError) {
   const ClutterFrame c(202, {1.3711973526941261, -0.13300468582633557, 6.3923435587873207 * kDeg});
-  PerceptionOptions without;
-  without.background_step_exclusion = false;
-  double nees[2] = {0.0, 0.0};
-  for (const bool on : {true, false}) {
-    const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise,
-                                on ? PerceptionOptions{} : without);
+  PerceptionOptions left_out;
+  left_out.stepped_stripe_left_out = true;
+  PerceptionOptions unread;
+  unread.background_step_exclusion = false;
+  const PerceptionOptions options[3] = {PerceptionOptions{}, left_out, unread};
+  double nees[3] = {0.0, 0.0, 0.0};
+  for (int v = 0; v < 3; ++v) {
+    const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise, options[v]);
     PerceptionDetails d;
     const Observation o = perception.Process(c.frame.image, c.prior, &d);
     ASSERT_TRUE(o.HasPose()) << o.message;
     const PoseHypothesis& h = o.hypotheses.front();
     ASSERT_TRUE(mission::TrueAssociation(h, d, c.frame.truth, /*allow_missed_blocks=*/true)) << h.label;
-    nees[on ? 0 : 1] = Nees(h, c.frame.truth.X_VP);
+    nees[v] = Nees(h, c.frame.truth.X_VP);
   }
   EXPECT_LT(nees[0], 16.3 * 1.25 * 1.25);
-  EXPECT_GT(nees[1], 100.0);
+  EXPECT_LT(nees[1], 16.3 * 1.25 * 1.25);
+  EXPECT_GT(nees[2], 100.0);
 }
 
 // The seed's noisy sensor (scenarios/paper.json: 2.6 px row noise, about 4 cm of range

@@ -245,16 +245,21 @@ struct PerceptionOptions {
   /// whole face, which the rows' noise model does not hold. Per candidate segment, the
   /// median over its samples of |mean G + B over background_step_rows rows from
   /// background_step_gap_px above the peak - the same below|; at background_step_min
-  /// (DN) or more a hypothesis's fit leaves that segment's stripe samples out (its
-  /// edges stay) when another block it assigns has a clean stripe.
+  /// (DN) or more that segment's stripe carries its shared row error in every fit (below).
   bool background_step_exclusion{true};
   int background_step_gap_px{4};
   int background_step_rows{3};
   double background_step_min{20.0};
-  /// Where such a stripe is kept (no other block's is clean: a lone block, or every one
-  /// stepped), its rows' shared error is fitted as its own: an offset and an end-to-end
-  /// tilt with these stds (StripeSample::common_row_sigma_px, common_tilt_sigma_px), as
-  /// measured on block faces under a step against the frames' truth (docs/perception.md).
+  /// Stops 22-26: a hypothesis's fit left a stepped stripe's samples out (its edges
+  /// stay) when another block it assigns has a clean stripe. Without that stripe an
+  /// outer block's depth is the edges' alone and a pair's heading can be far off with a
+  /// small reported std (clutter consistency trial seed 17 at 4 m: 193 mrad against 20);
+  /// kept with its shared row error (below) the pose holds it (19 mrad against 65).
+  bool stepped_stripe_left_out{false};
+  /// A stepped stripe's rows' shared error is fitted as its own: an offset and an
+  /// end-to-end tilt with these stds (StripeSample::common_row_sigma_px,
+  /// common_tilt_sigma_px), as measured on block faces under a step against the frames'
+  /// truth (docs/perception.md).
   double stepped_row_sigma_px{0.3};
   double stepped_tilt_sigma_px{0.25};
   bool below_stripe_evidence{true};
