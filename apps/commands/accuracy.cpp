@@ -133,7 +133,7 @@ int Run(const Options& o) {
       const double frame_nees = e.dot(h.covariance.ldlt().solve(e));
       // A frame whose best reading is "none" (no block seen) reports no pose: its first
       // hypothesis's error is no error of the pose readings.
-      if (!mission::NoneRanksFirst(obs)) {
+      if (!mission::NoneRanksFirst(obs, d)) {
         errors.push_back(e);
         reported += h.covariance.diagonal().cwiseSqrt();
         nees += frame_nees;
@@ -141,14 +141,14 @@ int Run(const Options& o) {
       bool any_in_view = false;
       for (int j = 0; j < 3; ++j) any_in_view = any_in_view || mission::FaceInView(j, frame.truth);
       hidden += !any_in_view;
-      none_first += mission::NoneRanksFirst(obs);
+      none_first += mission::NoneRanksFirst(obs, d);
       const bool best_true = mission::BestReadingIsTrue(obs, d, frame.truth);
       per_frame.push_back({{"frame", f},
                            {"label", h.label},
                            {"error", Xyt(e)},
                            {"reported_std", Xyt(h.covariance.diagonal().cwiseSqrt())},
                            {"nees", frame_nees},
-                           {"none_first", mission::NoneRanksFirst(obs)},
+                           {"none_first", mission::NoneRanksFirst(obs, d)},
                            {"best_true", best_true}});
       if (!best_true) {
         ++misassociated;
@@ -156,7 +156,7 @@ int Run(const Options& o) {
         bool offered = !any_in_view && obs.none_log_likelihood.has_value();
         for (const PoseHypothesis& g : obs.hypotheses) offered = offered || mission::TrueAssociation(g, d, frame.truth);
         true_absent += !offered;
-        wrong += !mission::NoneRanksFirst(obs) && !mission::TrueAssociation(h, d, frame.truth, true);
+        wrong += !mission::NoneRanksFirst(obs, d) && !mission::TrueAssociation(h, d, frame.truth, true);
       }
     }
     const int readings = static_cast<int>(errors.size());

@@ -60,12 +60,12 @@ bool BestReadingIsTrue(const Observation& o, const perception::PerceptionDetails
   if (!o.HasPose()) return false;
   bool any_in_view = false;
   for (int j = 0; j < 3; ++j) any_in_view = any_in_view || FaceInView(j, truth);
-  if (NoneRanksFirst(o)) return !any_in_view;
+  if (NoneRanksFirst(o, details)) return !any_in_view;
   return TrueAssociation(o.hypotheses.front(), details, truth);
 }
 
-bool NoneRanksFirst(const Observation& o) {
-  return o.HasPose() && o.none_log_likelihood && *o.none_log_likelihood > o.hypotheses.front().log_likelihood;
+bool NoneRanksFirst(const Observation& o, const perception::PerceptionDetails& details) {
+  return o.HasPose() && o.none_log_likelihood && details.none_rank > details.best_rank;
 }
 
 RenderedObservationSource::RenderedObservationSource(const Scenario& scenario,

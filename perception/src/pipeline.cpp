@@ -81,6 +81,7 @@ void PerceptionOptions::Validate(const std::string& name) const {
   positive("spacing_sigma_m", spacing_sigma_m);
   positive("gate_sigmas", gate_sigmas);
   positive("ambiguity_nats", ambiguity_nats);
+  positive("false_reading_density", false_reading_density);
   positive("plausible_nats", plausible_nats);
   if (!std::isfinite(log_missing_edge) || log_missing_edge > 0.0)
     throw ValidationError(name + ".log_missing_edge",
@@ -1724,6 +1725,14 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     std::fill(none.hypothesis.segment_of_block.begin(), none.hypothesis.segment_of_block.end(), -1);
     obs.none_log_likelihood = log_likelihood(none, details ? &det.none_terms : nullptr);
   }
+  // Ranked as the hypotheses are: with a prior, each hypothesis's rank adds its pose's
+  // log-density under the prior (less the constant 1.5 log 2 pi), and "none" adds that
+  // of a false reading's pose, false_reading_density (as the estimator's missed child
+  // is weighed, EstimatorOptions::clutter_density). Without a prior, the
+  // log-likelihoods.
+  det.best_rank = fitted.front().rank;
+  det.none_rank = *obs.none_log_likelihood +
+                  (prior ? std::log(options_.false_reading_density) + 1.5 * std::log(2.0 * std::numbers::pi) : 0.0);
   const PoseHypothesis& h0 = obs.hypotheses.front();
   std::string msg = std::to_string(obs.hypotheses.size()) + " hypotheses; best '" + h0.label + "' (" +
                     std::to_string(fitted.front().fit.samples_used) + " samples, " +
@@ -1732,8 +1741,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     const double lead = fitted[0].rank - fitted[1].rank;
     msg += ", ahead of '" + obs.hypotheses[1].label + "' by " + Fmt(lead, 1) + " nats" + (prior ? " with the prior" : "");
   }
-  if (*obs.none_log_likelihood > h0.log_likelihood)
-    msg += "; no block seen is likelier, by " + Fmt(*obs.none_log_likelihood - h0.log_likelihood, 1) + " nats";
+  if (det.none_rank > det.best_rank)
+    msg += "; no block seen is likelier, by " + Fmt(det.none_rank - det.best_rank, 1) + " nats" +
+           (prior ? " with the prior" : "");
   if (obs.hypotheses.size() > 1 && fitted[0].rank - fitted[1].rank < options_.ambiguity_nats)
     return finish(ObservationStatus::kAmbiguous, msg);
   return finish(ObservationStatus::kOk, msg);

@@ -586,7 +586,7 @@ TEST(RenderedFrames, WithEveryBlockHiddenNoBlockSeenIsTheTrueReading) {
     ASSERT_TRUE(r.o.HasPose()) << r.o.message;
     for (const PoseHypothesis& h : r.o.hypotheses)
       EXPECT_FALSE(mission::TrueAssociation(h, r.d, c.frame.truth)) << h.label;
-    EXPECT_TRUE(mission::NoneRanksFirst(r.o)) << r.o.message;
+    EXPECT_TRUE(mission::NoneRanksFirst(r.o, r.d)) << r.o.message;
     EXPECT_TRUE(mission::BestReadingIsTrue(r.o, r.d, c.frame.truth));
   }
   // All three blocks in view: "none" does not rank first, and the best reading is the
@@ -595,7 +595,7 @@ TEST(RenderedFrames, WithEveryBlockHiddenNoBlockSeenIsTheTrueReading) {
   for (int j = 0; j < 3; ++j) EXPECT_TRUE(mission::FaceInView(j, c.frame.truth)) << "block " << j;
   const Reading r = read(c);
   ASSERT_TRUE(r.o.HasPose()) << r.o.message;
-  EXPECT_FALSE(mission::NoneRanksFirst(r.o));
+  EXPECT_FALSE(mission::NoneRanksFirst(r.o, r.d));
   EXPECT_EQ(mission::BestReadingIsTrue(r.o, r.d, c.frame.truth),
             mission::TrueAssociation(r.o.hypotheses.front(), r.d, c.frame.truth));
   EXPECT_TRUE(mission::BestReadingIsTrue(r.o, r.d, c.frame.truth)) << r.o.hypotheses.front().label;
@@ -670,7 +670,7 @@ void ExpectMiddleBlockAloneIsRead(const ClutterFrame& c, const PerceptionOptions
     const Observation o = perception.Process(c.frame.image, c.prior, &d);
     ASSERT_TRUE(o.HasPose()) << o.message;
     EXPECT_TRUE(mission::TrueAssociation(o.hypotheses.front(), d, c.frame.truth)) << o.hypotheses.front().label;
-    EXPECT_EQ(mission::NoneRanksFirst(o), !on) << o.message;
+    EXPECT_EQ(mission::NoneRanksFirst(o, d), !on) << o.message;
     EXPECT_EQ(mission::BestReadingIsTrue(o, d, c.frame.truth), on) << o.message;
     if (on) {
       EXPECT_LT(Nees(o.hypotheses.front(), c.frame.truth.X_VP), 16.3 * 1.25 * 1.25);
@@ -712,6 +712,44 @@ TEST(RenderedFrames, BoardCoveredOverABlockIsNotRead) {
   const int k = o.hypotheses.front().segment_of_block[1];
   ASSERT_GE(k, 0) << o.hypotheses.front().label;
   EXPECT_GE(d.board_cover_edge[static_cast<std::size_t>(k)], with.above_stripe_edge_min);
+}
+
+// Frames 94 at 1 m and 111 at 1.5 m of `palletdock accuracy --scenario
+// scenarios/clutter.json --frames 200 --scenes 200`: loads hide two blocks and one is in
+// view. On the log-likelihoods alone "none of them" leads its reading (by 0.4 and 1.2
+// nats): a block-like segment is a block or a load at the block's place. The
+// hypotheses are ranked with the prior's log-density of their poses; "none", ranked
+// the same way with the density of a false reading's pose (false_reading_density, as
+// the estimator's missed child is weighed), falls below the lone block's reading.
+TEST(RenderedFrames, NoneIsRankedWithThePriorAsTheHypothesesAre) {
+  struct Case {
+    std::uint64_t scene_seed, render_seed;
+    Pose2 truth, prior_mean;
+    int in_view;
+  };
+  for (const Case& k : {Case{9401000, 100000094, {1.0005434695862894, -0.0020429377213899611, 0.0014560285852521361},
+                             {1.0086330194709137, -0.04124276735233199, -0.028724163731925174}, 2},
+                        Case{11101001, 100100111, {1.5023453967662979, 0.0016246328013853669, -0.0028308972450746248},
+                             {1.5266312614107762, 0.01828239850317899, 0.039930240188499035}, 1}}) {
+    SCOPED_TRACE("scene " + std::to_string(k.scene_seed));
+    const ClutterFrame c(k.scene_seed, k.render_seed, k.truth, k.prior_mean);
+    for (int j = 0; j < 3; ++j) EXPECT_EQ(mission::FaceInView(j, c.frame.truth), j == k.in_view) << "block " << j;
+    PerceptionDetails d;
+    const Observation o = c.Read(PerceptionOptions{}, &d);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    ASSERT_TRUE(o.none_log_likelihood.has_value());
+    const PoseHypothesis& h = o.hypotheses.front();
+    EXPECT_TRUE(mission::TrueAssociation(h, d, c.frame.truth)) << h.label;
+    EXPECT_GT(*o.none_log_likelihood, h.log_likelihood) << "the log-likelihoods alone put none first";
+    EXPECT_NEAR(d.none_rank,
+                *o.none_log_likelihood + std::log(PerceptionOptions{}.false_reading_density) +
+                    1.5 * std::log(2.0 * std::numbers::pi),
+                1e-9);
+    EXPECT_GT(d.best_rank, d.none_rank);
+    EXPECT_FALSE(mission::NoneRanksFirst(o, d)) << o.message;
+    EXPECT_TRUE(mission::BestReadingIsTrue(o, d, c.frame.truth)) << o.message;
+    EXPECT_LT(Nees(h, c.frame.truth.X_VP), 16.3 * 1.25 * 1.25);
+  }
 }
 
 // The stripe's peaks as read at stop 24: the filtered change between two surfaces

@@ -50,8 +50,10 @@ bool TrueAssociation(const PoseHypothesis& h, const perception::PerceptionDetail
 bool FaceInView(int j, const sim::FrameTruth& truth);
 
 /// Whether perception's "none of the hypotheses" (Observation::none_log_likelihood:
-/// every candidate clutter, no block seen) is likelier than its first hypothesis.
-bool NoneRanksFirst(const Observation& o);
+/// every candidate clutter, no block seen) ranks above its first hypothesis, as
+/// perception ranked them (PerceptionDetails::none_rank, best_rank: with the prior
+/// when it had one).
+bool NoneRanksFirst(const Observation& o, const perception::PerceptionDetails& details);
 
 /// Whether the observation's best reading is the true association: "none" when it
 /// ranks first (NoneRanksFirst), true exactly when no block is in view (loads or the

@@ -313,6 +313,11 @@ struct PerceptionOptions {
   /// reading of the pallet's front: a stripe that foreshortened would not be block-wide.
   double max_view_angle_rad{1.309};  // 75 deg
   double ambiguity_nats{2.3};     ///< best less than this above the second: ambiguous
+  /// 1/(m^2 rad): the density of a false reading's pose about the pallet (a load taken
+  /// for a block), as EstimatorOptions::clutter_density. With a prior, "none of them"
+  /// is ranked against the hypotheses' ranks (their log-likelihoods plus their poses'
+  /// log-densities under the prior) with it (PerceptionDetails::none_rank).
+  double false_reading_density{30.0};
   FrontFitOptions fit{};
 
   /// @throws ValidationError naming the field.
@@ -354,6 +359,11 @@ struct PerceptionDetails {
   std::vector<std::vector<EdgeFeature>> edges{};  ///< the image edges each fit used, parallel to fits
   std::vector<LikelihoodTerms> terms{};            ///< each hypothesis's log-likelihood by term, parallel to fits
   LikelihoodTerms none_terms{};                    ///< the same for "none of them" (Observation::none_log_likelihood)
+  /// The first hypothesis's rank (its log-likelihood plus, with a prior, its pose's
+  /// log-density under it less 1.5 log 2 pi), and "none of them"'s on the same scale
+  /// (PerceptionOptions::false_reading_density); NaN until ranked.
+  double best_rank{std::numeric_limits<double>::quiet_NaN()};
+  double none_rank{std::numeric_limits<double>::quiet_NaN()};
   /// Per segment, the strongest horizontal edge of the face below the stripe
   /// (PerceptionOptions::below_stripe_evidence; DN of G + B per row); NaN where not read.
   std::vector<double> below_stripe_edge{};
