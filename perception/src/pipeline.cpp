@@ -1377,12 +1377,45 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
             FindEdges(bgr, u_lo, u_hi, std::isfinite(v_stripe) ? v_stripe : uv_c->y(), xc, options_, cp);
         // An edge nearer to the side face's far end than to both bevel ends is that one.
         const double pred_back = side_back_u(X, j, side, sizes);
+        // Where that side face is in view and the stripe runs on from the face's end onto
+        // it (two or more samples beyond the segment's end, deeper than the face by more
+        // than the bevel can be and by less than the block's depth), the last of them is
+        // where the side face is seen to end: it stands for the predicted far end, and an
+        // edge outside it is not this side's (clutter 2.5 m frame 120: the side's far end
+        // 10 px outside the corner was read as the bevel's outer end from a pose 7 px
+        // off, and the pose's y went 6.9 mm off against a std of 0.26 mm).
+        double u_side = nan;
+        int dir = 0;
+        if (options_.side_face_samples_bound_edges && std::isfinite(pred_back)) {
+          const Segment& sj = det.segments[static_cast<std::size_t>(seg_of_block[j])];
+          dir = 0.5 * (pred[0] + pred[1]) < 0.5 * (sj.u_left_px + sj.u_right_px) ? -1 : 1;
+          const int i_end = dir < 0 ? sj.first : sj.last;
+          const double x_ref = det.points_V[static_cast<std::size_t>(i_end)].x();
+          const double lo = b.bevel_m + 3.0 * pallet_.wear_sigma_m + 0.005, hi = pallet_.block_depth_m + 0.02;
+          int run = 0;
+          double u_prev = det.peaks[static_cast<std::size_t>(i_end)].u_px, u_last = nan;
+          for (int i = i_end + dir; i >= 0 && i < static_cast<int>(det.peaks.size()); i += dir) {
+            const double u = det.peaks[static_cast<std::size_t>(i)].u_px;
+            if (std::abs(u - u_prev) > options_.max_column_gap + 1) break;
+            u_prev = u;
+            const double dx = det.points_V[static_cast<std::size_t>(i)].x() - x_ref;
+            if (!std::isfinite(dx) || dx > hi) break;
+            if (dx > lo) {
+              ++run, u_last = u;
+            } else if (run > 0) {
+              break;
+            }
+          }
+          if (run >= 2) u_side = u_last;
+        }
         int pick[2] = {-1, -1};
         double dist[2] = {gate, gate};
         for (int e = 0; e < static_cast<int>(found.size()); ++e) {
           const double u = found[e].u_px;
           const double d0 = std::abs(u - pred[0]), d1 = std::abs(u - pred[1]);
-          if (std::abs(u - pred_back) < std::min(d0, d1)) continue;
+          if (std::isfinite(u_side) ? dir * (u - u_side) > 0.5 || std::abs(u - u_side) < std::min(d0, d1)
+                                    : std::abs(u - pred_back) < std::min(d0, d1))
+            continue;
           const int k = d0 <= d1 ? 0 : 1;
           const double dk = k == 0 ? d0 : d1;
           if (dk < dist[k]) dist[k] = dk, pick[k] = e;

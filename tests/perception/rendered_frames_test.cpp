@@ -522,6 +522,10 @@ TEST(RenderedFrames, LoadsSidesOverTheDecksBoardTellItFromABlock) {
   // evidence, the appearance evidence (below) or both: this frame is one of the four of
   // the 300-frame harness the two-surface peaks broke (docs/perception.md step 4).
   with.peaks.two_surface_min = 0.0;
+  // And so does bounding a side's edges by its side face's samples
+  // (side_face_samples_bound_edges): with it the true reading wins without the board's
+  // evidence too.
+  with.side_face_samples_bound_edges = false;
   PerceptionOptions without = with;
   without.deck_band_evidence = false;
   ExpectOptionMendsClutterFrame(181, {2.2126612343786749, -0.0098035881167726213, 6.412258800389349 * kDeg},
@@ -538,6 +542,7 @@ TEST(RenderedFrames, LoadsAppearanceTellsItFromABlock) {
   with.below_stripe_evidence = false;
   with.above_stripe_evidence = false;
   with.peaks.two_surface_min = 0.0;  // as above
+  with.side_face_samples_bound_edges = false;  // as above
   PerceptionOptions without = with;
   without.appearance_evidence = false;
   ExpectOptionMendsClutterFrame(181, {2.2126612343786749, -0.0098035881167726213, 6.412258800389349 * kDeg},
@@ -749,6 +754,43 @@ TEST(RenderedFrames, NoneIsRankedWithThePriorAsTheHypothesesAre) {
     EXPECT_FALSE(mission::NoneRanksFirst(o, d)) << o.message;
     EXPECT_TRUE(mission::BestReadingIsTrue(o, d, c.frame.truth)) << o.message;
     EXPECT_LT(Nees(h, c.frame.truth.X_VP), 16.3 * 1.25 * 1.25);
+  }
+}
+
+// Frame 120 at 2.5 m of `palletdock accuracy --scenario scenarios/clutter.json --frames
+// 200 --scenes 200`: the right block's inner side face is in view and the stripe runs
+// on it from the corner (u 811.6) out to u 803; the image edge at u 801.9 is where that
+// face ends. From the segments' pose, 7 px off, the far end was predicted at u 796 and
+// the bevel's outer end at 804, so that edge was taken for the bevel's outer end and the
+// pose's y went 6.9 mm off against a std of 0.26 mm. Bounded by the side face's samples
+// (side_face_samples_bound_edges) the edge is not the side's and y is within its std.
+TEST(RenderedFrames, SideFacesSeenEndIsNotTheBlocksCorner) {
+  const ClutterFrame c(12001003, 100300120, {2.4975794567020184, -0.0025221282009628984, 0.0010620243623941754},
+                       {2.4853200573194973, 0.051241283937667789, -0.01039289904809911});
+  for (int j = 0; j < 3; ++j) EXPECT_TRUE(mission::FaceInView(j, c.frame.truth)) << "block " << j;
+  for (const bool on : {true, false}) {
+    SCOPED_TRACE(on ? "bounded by the side face" : "the predicted far end alone");
+    PerceptionOptions o;
+    o.side_face_samples_bound_edges = on;
+    PerceptionDetails d;
+    const Observation obs = c.Read(o, &d);
+    ASSERT_TRUE(obs.HasPose()) << obs.message;
+    const PoseHypothesis& h = obs.hypotheses.front();
+    ASSERT_TRUE(mission::TrueAssociation(h, d, c.frame.truth)) << h.label;
+    ASSERT_FALSE(d.edges.empty());
+    bool far_end_used = false;  // an edge of the right block's left side beyond u 803
+    for (const EdgeFeature& e : d.edges.front())
+      far_end_used = far_end_used || (e.block == 0 && e.side == 1 && e.u_px < 803.0);
+    const double y_error = h.X_VP.y - c.frame.truth.X_VP.y;
+    if (on) {
+      EXPECT_FALSE(far_end_used);
+      EXPECT_LT(std::abs(y_error), 3.0 * std::sqrt(h.covariance(1, 1))) << y_error;
+      EXPECT_LT(Nees(h, c.frame.truth.X_VP), 16.3 * 1.25 * 1.25);
+    } else {
+      EXPECT_TRUE(far_end_used);
+      EXPECT_GT(std::abs(y_error), 0.005) << "the edge pulls the block's side out";
+      EXPECT_GT(Nees(h, c.frame.truth.X_VP), 100.0);
+    }
   }
 }
 

@@ -318,6 +318,13 @@ struct PerceptionOptions {
   /// is ranked against the hypotheses' ranks (their log-likelihoods plus their poses'
   /// log-densities under the prior) with it (PerceptionDetails::none_rank).
   double false_reading_density{30.0};
+  /// Where a block's side face is in view and the stripe runs on from its face onto it
+  /// (two or more samples beyond the segment's end, deeper than the face by more than
+  /// the bevel plus 3 wears and 5 mm, and by less than the block's depth plus 2 cm), the
+  /// last of them marks where that face is seen to end: an image edge outside it, or
+  /// nearer to it than to both predicted bevel ends, is not taken for the side's bevel
+  /// or flat end. false: the pose's prediction of that far end alone (until stop 28).
+  bool side_face_samples_bound_edges{true};
   FrontFitOptions fit{};
 
   /// @throws ValidationError naming the field.
