@@ -1465,6 +1465,22 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const int inner = dir < 0 ? sg.last : sg.first;
         while (i != inner && !on_block(i)) i -= dir;  // a side face's samples in the segment
         if (!on_block(i)) continue;
+        // A side face's samples (a segment split off at a bend that runs along the
+        // block's depth) are not the bevel's: the laser leaves the chamfer before them.
+        auto side_face = [&](int q) {
+          if (!options_.side_face_stops_stripe_end) return false;
+          for (const Segment& o : det.segments) {
+            if (q < o.first || q > o.last) continue;
+            if (&o == &sg || o.Samples() < 5) return false;
+            const Eigen::Vector2d a = X_PV.TransformPoint(det.points_V[o.first]),
+                                  z = X_PV.TransformPoint(det.points_V[o.last]);
+            if (!a.allFinite() || !z.allFinite()) return false;
+            const double sd = std::sqrt(std::max(
+                0.0, camera_.PointCovariance({det.peaks[o.last].u_px, det.peaks[o.last].v_px}, 0.0, row_sigma(o.last))(0, 0)));
+            return std::abs(z.x() - a.x()) > std::max(0.005, 2.414 * std::abs(z.y() - a.y())) + 4.0 * sd;
+          }
+          return false;
+        };
         // Outward over the block's samples, across up to max_column_gap columns without
         // one on it (no peak, a lone outlier dropped or another surface's peak there).
         while (true) {
@@ -1473,7 +1489,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
           for (int q = i + dir; q >= 0 && q < static_cast<int>(det.peaks.size()) &&
                                 std::abs(det.peaks[q].u_px - det.peaks[i].u_px) <= reach;
                q += dir)
-            if (on_block(q)) {
+            if (on_block(q) && !side_face(q)) {
               step = q;
               break;
             }

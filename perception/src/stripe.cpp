@@ -682,6 +682,24 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
     int l = col.i0, r = col.i0;
     while (l > 0 && col.red[l - 1] == 255) --l;
     while (r < col.n - 1 && col.red[r + 1] == 255) ++r;
+    if (options.saturated_two_surface_crossings) {
+      // Two surfaces about a clipped profile: each pixel less its own side's level, the
+      // centre of the two flanks' crossings of half the lower clipped height (a symmetric
+      // profile's flanks, clipped or not, cross one level symmetrically about its centre).
+      const TwoSurfaceSplit t = two_surface_split(c, w);
+      if (t.split >= 0) {
+        auto e = [&](int i) { return static_cast<double>(col.prof[i] - (i < t.split ? t.a : t.b)); };
+        const double half = 0.5 * std::min(e(l), e(r));
+        int il = l, ir = r;
+        while (il > 0 && e(il - 1) >= half) --il;
+        while (ir < col.n - 1 && e(ir + 1) >= half) ++ir;
+        if (half > 0.0 && il > 0 && ir < col.n - 1) {
+          const double xl = il - (e(il) - half) / (e(il) - e(il - 1));
+          const double xr = ir + (e(ir) - half) / (e(ir) - e(ir + 1));
+          return 0.5 * (xl + xr) - col.i0;
+        }
+      }
+    }
     return CentreOfGravityOver(col.prof, col.n, l - w, r + w) - col.i0;
   };
   // The window from a few candidates as wide as that width and wider: the one whose rows

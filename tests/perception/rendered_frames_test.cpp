@@ -794,6 +794,97 @@ TEST(RenderedFrames, SideFacesSeenEndIsNotTheBlocksCorner) {
   }
 }
 
+// Clutter 1 m, frame 6 (`palletdock accuracy --scenario scenarios/clutter.json --frames
+// 200 --scenes 200`): a load's face lies just above the stripe on the middle block's
+// face over u 640-713, and the stripe there is clipped (1 m). One level for both sides
+// of the clipped profile read its rows 0.8 px too high there, 1.5 mm of range: the face's
+// segment split at u 701, the block's reading took its first part, and the pallet read
+// without the middle block ranked first. Each side's own level and the flanks' crossings
+// put the rows on the truth's.
+TEST(RenderedFrames, ClippedStripeUnderALoadsFaceKeepsItsRow) {
+  const ClutterFrame c(601000, 100000006, {1.0011693216382349, -0.0013065655170754059, 0.0037104671364424778},
+                       {1.0086562677101434, -0.044978570568733618, 0.01106383859333058});
+  for (const bool on : {true, false}) {
+    SCOPED_TRACE(on ? "each side's level, the flanks' crossings" : "one level, the centre of gravity");
+    PerceptionOptions o;
+    o.peaks.saturated_two_surface_crossings = on;
+    PerceptionDetails d;
+    const Observation obs = c.Read(o, &d);
+    ASSERT_TRUE(obs.HasPose()) << obs.message;
+    // The rows' mean error over the columns under the load's face: one column's row has
+    // a std of about 0.1 px, the mean of 24 (speckle correlated over 0.7 px) about 0.03;
+    // read with each side's level it is +0.09 px (the lower side's clip), one level -0.73.
+    double sum = 0.0;
+    int n = 0;
+    for (const StripePeak& p : d.peaks)
+      if (p.u_px >= 690.0 && p.u_px <= 713.0) {
+        const auto& col = c.frame.truth.columns[static_cast<std::size_t>(std::lround(p.u_px))];
+        ASSERT_EQ(col.label, sim::SurfaceLabel::kBlockFace);
+        sum += p.v_px - col.row_px, ++n;
+      }
+    ASSERT_GE(n, 20);
+    const double mean = sum / n;
+    // The middle block's face (u 553-733 in the truth) in one segment or not.
+    bool one_segment = false;
+    for (const Segment& s : d.segments) one_segment = one_segment || (s.u_left_px <= 560.0 && s.u_right_px >= 725.0);
+    const PoseHypothesis& h = obs.hypotheses.front();
+    if (on) {
+      EXPECT_LT(std::abs(mean), 0.15) << mean;
+      EXPECT_TRUE(one_segment);
+      EXPECT_TRUE(mission::TrueAssociation(h, d, c.frame.truth)) << h.label;
+      EXPECT_GE(h.segment_of_block[1], 0) << "the middle block is read";
+    } else {
+      EXPECT_LT(mean, -0.5) << "the rows move toward the load's brighter face";
+      EXPECT_FALSE(one_segment);
+      EXPECT_LT(h.segment_of_block[1], 0) << h.label;
+    }
+  }
+}
+
+// Clutter 1 m, frame 115 (`palletdock accuracy --scenario scenarios/clutter.json --frames
+// 200 --scenes 200`): the left block is worn to 91.6 mm with 15.9 and 15.8 mm bevels,
+// and the stripe runs on from its right bevel onto its inner side face (u 229-236, a
+// segment of its own since the run bends there). Walked over as the chamfer's, the side
+// face's far end (u 234.5) was read as the bevel's outer end: the block fitted 98.3 mm
+// wide with 19.6 and 23.9 mm bevels, 9.6 nats of size prior, and the pallet read without
+// it ranked first. The walk stops before the side face, and the block is read at its
+// width.
+TEST(RenderedFrames, SideFaceIsNotTheChamfersStripe) {
+  const ClutterFrame c(11501000, 100000115, {1.0018645208833523, -0.0021323550071186475, -0.0023762113352396308},
+                       {0.98357167513442323, 0.008696987606522065, -0.005644169924028805});
+  ASSERT_TRUE(mission::FaceInView(2, c.frame.truth));
+  for (const bool on : {true, false}) {
+    SCOPED_TRACE(on ? "the walk stops at the side face" : "the walk runs over it");
+    PerceptionOptions o;
+    o.side_face_stops_stripe_end = on;
+    PerceptionDetails d;
+    const Observation obs = c.Read(o, &d);
+    ASSERT_TRUE(obs.HasPose()) << obs.message;
+    // The first hypothesis that reads the left block: its stripe end past u 229 on the
+    // block's right side, and its fitted width.
+    int with_left = -1;
+    for (std::size_t i = 0; i < obs.hypotheses.size() && with_left < 0; ++i)
+      if (obs.hypotheses[i].segment_of_block[2] >= 0) with_left = static_cast<int>(i);
+    ASSERT_GE(with_left, 0);
+    ASSERT_LT(static_cast<std::size_t>(with_left), d.edges.size());
+    ASSERT_LT(static_cast<std::size_t>(with_left), d.fits.size());
+    bool end_on_side_face = false;
+    for (const EdgeFeature& e : d.edges[static_cast<std::size_t>(with_left)])
+      end_on_side_face = end_on_side_face || (e.block == 2 && e.side == 0 && e.kind == EdgeKind::kBevelOuter && e.u_px > 229.0);
+    const double width = d.fits[static_cast<std::size_t>(with_left)].block_widths_m[2];
+    if (on) {
+      EXPECT_EQ(with_left, 0) << obs.hypotheses.front().label;
+      EXPECT_TRUE(mission::TrueAssociation(obs.hypotheses.front(), d, c.frame.truth));
+      EXPECT_FALSE(end_on_side_face);
+      EXPECT_NEAR(width, 0.0916, 0.003);  // the width prior's std is 4 mm
+    } else {
+      EXPECT_GT(with_left, 0) << "the left block's reading ranks below one without it";
+      EXPECT_TRUE(end_on_side_face);
+      EXPECT_GT(width, 0.0916 + 0.005);
+    }
+  }
+}
+
 // The stripe's peaks as read at stop 24: the filtered change between two surfaces
 // tested column by column against 20 DN and six times the pixels' noise, and lone
 // outlier columns kept. The frames
@@ -1038,16 +1129,23 @@ TEST(RenderedFrames, PriorsStripeLineIsSearchedToo) {
 // along the whole face (clean faces: within 0.03 px), and read as noise, with the right
 // block's stripe, the fit's heading is 12 mrad off against a std of 0.6 mrad. With that
 // stripe's shared row error (an offset and a tilt) in the fit, or with the stripe left
-// out (stepped_stripe_left_out, stops 22-26), the covariance holds the error.
+// out (stepped_stripe_left_out, stops 22-26), the covariance holds the error. The
+// stripe is clipped there: read with each side's own level (saturated_two_surface_
+// crossings), its rows are not pulled, and the pose is consistent without the shared
+// error too; the rows pulled (one level for both sides), it is not.
 TEST(RenderedFrames, StripeUnderABackgroundStepCarriesItsSharedError) {
   const ClutterFrame c(202, {1.3711973526941261, -0.13300468582633557, 6.3923435587873207 * kDeg});
-  PerceptionOptions left_out;
+  PerceptionOptions pulled;
+  pulled.peaks.saturated_two_surface_crossings = false;
+  PerceptionOptions left_out = pulled;
   left_out.stepped_stripe_left_out = true;
-  PerceptionOptions unread;
+  PerceptionOptions unread = pulled;
   unread.background_step_exclusion = false;
-  const PerceptionOptions options[3] = {PerceptionOptions{}, left_out, unread};
-  double nees[3] = {0.0, 0.0, 0.0};
-  for (int v = 0; v < 3; ++v) {
+  PerceptionOptions unread_crossings;
+  unread_crossings.background_step_exclusion = false;
+  const PerceptionOptions options[5] = {PerceptionOptions{}, pulled, left_out, unread, unread_crossings};
+  double nees[5] = {0.0, 0.0, 0.0, 0.0, 0.0};
+  for (int v = 0; v < 5; ++v) {
     const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise, options[v]);
     PerceptionDetails d;
     const Observation o = perception.Process(c.frame.image, c.prior, &d);
@@ -1058,7 +1156,9 @@ TEST(RenderedFrames, StripeUnderABackgroundStepCarriesItsSharedError) {
   }
   EXPECT_LT(nees[0], 16.3 * 1.25 * 1.25);
   EXPECT_LT(nees[1], 16.3 * 1.25 * 1.25);
-  EXPECT_GT(nees[2], 100.0);
+  EXPECT_LT(nees[2], 16.3 * 1.25 * 1.25);
+  EXPECT_GT(nees[3], 100.0);
+  EXPECT_LT(nees[4], 16.3 * 1.25 * 1.25);
 }
 
 // The seed's noisy sensor (scenarios/paper.json: 2.6 px row noise, about 4 cm of range

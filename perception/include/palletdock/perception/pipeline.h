@@ -325,6 +325,15 @@ struct PerceptionOptions {
   /// nearer to it than to both predicted bevel ends, is not taken for the side's bevel
   /// or flat end. false: the pose's prediction of that far end alone (until stop 28).
   bool side_face_samples_bound_edges{true};
+  /// The stripe's end on a block side (EdgeKind::kBevelOuter) is walked outward over the
+  /// samples on the block's chamfer; a segment split off at a bend that runs along the
+  /// block's depth (five or more samples whose depth changes by more than 2.414 times
+  /// their lateral change, 5 mm and 4 range stds) is the side face's, and the walk stops
+  /// before it: the stripe runs on there, so no end is read. false: the side face's
+  /// samples pass the chamfer's depth test and their far end is read as the bevel's outer
+  /// end (clutter 1 m: a worn block read 6.7 mm too wide with 2.0 and 2.4 cm bevels, at
+  /// 9 nats of size prior, and left out).
+  bool side_face_stops_stripe_end{true};
   FrontFitOptions fit{};
 
   /// @throws ValidationError naming the field.

@@ -196,6 +196,12 @@ struct PeakOptions {
   /// same way (0: the column's own).
   int two_surface_average_px{2};
   double two_surface_noise_sigmas{4.0};
+  /// A clipped profile between two surfaces (as above): its centre is the midpoint of
+  /// its two flanks' crossings of half the lower side's clipped height, each pixel less
+  /// its own side's level. The centre of gravity over the clipped plateau less one
+  /// level for both sides moves 0.5-0.9 px toward the brighter side (a load's face over
+  /// a block's stripe at 1 m: 1.5 mm of range, enough to split the face's segment).
+  bool saturated_two_surface_crossings{true};
   void Validate(const std::string& name = "peaks") const;
 };
 
