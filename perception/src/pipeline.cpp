@@ -176,6 +176,9 @@ void PerceptionOptions::Validate(const std::string& name) const {
     throw ValidationError(name + ".max_lines", "must be in 1..16 (" + std::to_string(max_lines) + ")");
   if (max_column_gap < 0 || max_column_gap > 50)
     throw ValidationError(name + ".max_column_gap", "must be in 0..50 (" + std::to_string(max_column_gap) + ")");
+  if (stripe_end_occlusion_rows < 0 || stripe_end_occlusion_rows > 20)
+    throw ValidationError(name + ".stripe_end_occlusion_rows",
+                          "must be in 0..20 (" + std::to_string(stripe_end_occlusion_rows) + ")");
   if (!std::isfinite(edge_min_strength) || edge_min_strength < 0.0)
     throw ValidationError(name + ".edge_min_strength", "must be >= 0 (" + std::to_string(edge_min_strength) + ")");
   if (!std::isfinite(log_occluded) || log_occluded > 0.0)
@@ -1506,6 +1509,45 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         }
         const double u_end = det.peaks[i].u_px + 0.5 * dir;
         if (u_end <= det.roi.col_min + 1.0 || u_end >= det.roi.col_max - 1.0) valid = false;
+        if (valid && options_.stripe_end_occlusion_rows > 0) {
+          // Where a nearer surface just above the laser plane (a load's face) hides the
+          // stripe's continuation from the camera, the stripe ends at that surface's
+          // edge, not at the bevel's: the scene (green + blue) beyond the end, at the row
+          // the stripe's last samples run on to, is that surface's, which lies above the
+          // stripe over the end's last samples (and differs from what lies below it).
+          auto gb = [&](int u, int v) {
+            if (u < 0 || u >= bgr.cols || v < 0 || v >= bgr.rows) return std::numeric_limits<double>::quiet_NaN();
+            const cv::Vec3b px = bgr.at<cv::Vec3b>(v, u);
+            return static_cast<double>(px[0]) + px[1];
+          };
+          const int off = options_.stripe_end_occlusion_rows;
+          double above = 0.0, below = 0.0, beyond = 0.0;
+          int na = 0, nb = 0;
+          for (int q = i, n = 0; n < 4 && q >= 0 && q < static_cast<int>(det.peaks.size()); q -= dir, ++n) {
+            const int u = static_cast<int>(std::lround(det.peaks[q].u_px)), v = static_cast<int>(std::lround(det.peaks[q].v_px));
+            const double a = gb(u, v - off), b = gb(u, v + off);
+            if (std::isfinite(a) && std::isfinite(b)) above += a, below += b, ++na;
+          }
+          // The stripe's row extrapolated beyond the end along its last samples' slope.
+          double su = 0, sv = 0, suu = 0, suv = 0;
+          int ns = 0;
+          for (int q = i, n = 0; n < 4 && q >= 0 && q < static_cast<int>(det.peaks.size()); q -= dir, ++n) {
+            const double u = det.peaks[q].u_px - det.peaks[i].u_px, v = det.peaks[q].v_px;
+            su += u, sv += v, suu += u * u, suv += u * v, ++ns;
+          }
+          const double den = ns * suu - su * su;
+          const double slope = ns >= 3 && den > 0 ? (ns * suv - su * sv) / den : 0.0;
+          const double v0 = ns > 0 ? (sv - slope * su) / ns : det.peaks[i].v_px;
+          for (int d = 2; d <= 5; ++d) {
+            const double g = gb(static_cast<int>(std::lround(det.peaks[i].u_px)) + dir * d,
+                                static_cast<int>(std::lround(v0 + slope * dir * d)));
+            if (std::isfinite(g)) beyond += g, ++nb;
+          }
+          if (na > 0 && nb > 0) {
+            above /= na, below /= na, beyond /= nb;
+            if (std::abs(above - below) >= 20.0 && std::abs(beyond - above) < 0.25 * std::abs(above - below)) valid = false;
+          }
+        }
         if (!valid) continue;
         out.push_back({u_end, j, side, EdgeKind::kBevelOuter, options_.stripe_end_sigma_px});
         if (clear) {

@@ -841,6 +841,39 @@ TEST(RenderedFrames, ClippedStripeUnderALoadsFaceKeepsItsRow) {
   }
 }
 
+// The same frame: the load's face hides the middle block's left bevel from the camera
+// (u 540-552) where the stripe climbs it above the face's bottom edge, so the stripe
+// ends 14 px inside the block's side. Read as the bevel's outer end (0.5 px std), that
+// end put the pose 4.8 mm off in y against a std of 0.31 mm; beyond it, at the row the
+// stripe runs on to, the image shows the load's face, so it is not read.
+TEST(RenderedFrames, StripeHiddenByALoadsFaceEndsNoBlock) {
+  const ClutterFrame c(601000, 100000006, {1.0011693216382349, -0.0013065655170754059, 0.0037104671364424778},
+                       {1.0086562677101434, -0.044978570568733618, 0.01106383859333058});
+  for (const int rows : {4, 0}) {
+    SCOPED_TRACE(rows > 0 ? "the hidden end not read" : "every stripe end read");
+    PerceptionOptions o;
+    o.stripe_end_occlusion_rows = rows;
+    PerceptionDetails d;
+    const Observation obs = c.Read(o, &d);
+    ASSERT_TRUE(obs.HasPose()) << obs.message;
+    const PoseHypothesis& h = obs.hypotheses.front();
+    ASSERT_TRUE(mission::TrueAssociation(h, d, c.frame.truth)) << h.label;
+    ASSERT_FALSE(d.edges.empty());
+    bool hidden_end = false;  // the middle block's left stripe end at u 552.5
+    for (const EdgeFeature& e : d.edges.front())
+      hidden_end = hidden_end || (e.block == 1 && e.side == 1 && e.kind == EdgeKind::kBevelOuter && e.u_px > 548.0);
+    const double y_error = h.X_VP.y - c.frame.truth.X_VP.y;
+    if (rows > 0) {
+      EXPECT_FALSE(hidden_end);
+      EXPECT_LT(std::abs(y_error), 3.0 * std::sqrt(h.covariance(1, 1))) << y_error;
+    } else {
+      EXPECT_TRUE(hidden_end);
+      EXPECT_GT(std::abs(y_error), 0.004);
+      EXPECT_GT(std::abs(y_error), 10.0 * std::sqrt(h.covariance(1, 1)));
+    }
+  }
+}
+
 // Clutter 1 m, frame 115 (`palletdock accuracy --scenario scenarios/clutter.json --frames
 // 200 --scenes 200`): the left block is worn to 91.6 mm with 15.9 and 15.8 mm bevels,
 // and the stripe runs on from its right bevel onto its inner side face (u 229-236, a
@@ -848,7 +881,8 @@ TEST(RenderedFrames, ClippedStripeUnderALoadsFaceKeepsItsRow) {
 // face's far end (u 234.5) was read as the bevel's outer end: the block fitted 98.3 mm
 // wide with 19.6 and 23.9 mm bevels, 9.6 nats of size prior, and the pallet read without
 // it ranked first. The walk stops before the side face, and the block is read at its
-// width.
+// width. (The side face's stripe climbs under the deck's board past u 234, so the rule
+// for hidden stripe ends also drops that end; it is off here, to show this rule alone.)
 TEST(RenderedFrames, SideFaceIsNotTheChamfersStripe) {
   const ClutterFrame c(11501000, 100000115, {1.0018645208833523, -0.0021323550071186475, -0.0023762113352396308},
                        {0.98357167513442323, 0.008696987606522065, -0.005644169924028805});
@@ -857,6 +891,7 @@ TEST(RenderedFrames, SideFaceIsNotTheChamfersStripe) {
     SCOPED_TRACE(on ? "the walk stops at the side face" : "the walk runs over it");
     PerceptionOptions o;
     o.side_face_stops_stripe_end = on;
+    o.stripe_end_occlusion_rows = 0;
     PerceptionDetails d;
     const Observation obs = c.Read(o, &d);
     ASSERT_TRUE(obs.HasPose()) << obs.message;

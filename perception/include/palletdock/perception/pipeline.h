@@ -334,6 +334,16 @@ struct PerceptionOptions {
   /// end (clutter 1 m: a worn block read 6.7 mm too wide with 2.0 and 2.4 cm bevels, at
   /// 9 nats of size prior, and left out).
   bool side_face_stops_stripe_end{true};
+  /// A stripe end is not read where the stripe runs on, hidden from the camera, under a
+  /// nearer surface: the green + blue this many rows above and below the stripe over
+  /// the end's last four samples differ by 20 DN or more, and the mean green + blue
+  /// 2-5 columns beyond the end, at the row the last samples' slope runs on to, is
+  /// within a quarter of that difference of the one above. A load's face hanging just
+  /// over the laser plane in front of a block hides the stripe where it climbs the
+  /// bevel (deeper, so higher in the image) above the face's bottom edge (clutter 1 m
+  /// frame 6: the end read 14 px inside the block's side, y 4.8 mm off against a std of
+  /// 0.31 mm). 0: off.
+  int stripe_end_occlusion_rows{4};
   FrontFitOptions fit{};
 
   /// @throws ValidationError naming the field.
