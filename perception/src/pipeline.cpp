@@ -1184,7 +1184,24 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       t.above += above_evidence(c.hypothesis.segment_of_block[j], options_.above_edge_rate_block);
     }
     t.appearance = appearance_evidence(c.hypothesis.segment_of_block);
-    const Pose2 X_PV = Inverse(c.fit.X_VP);
+    // The pose at which the unassigned blocks are scored: with a prior looser than the
+    // fit's heading (a lone far block's heading std is 0.1-0.4 rad), the fit's and the
+    // prior's information combined, so that the blocks left out sit where the pallet
+    // most likely puts them (at the fit's own heading they miss the loads hiding them).
+    // The observation's pose stays the fit's.
+    Pose2 X_sc = c.fit.X_VP;
+    Eigen::Matrix3d P_sc = c.fit.covariance;
+    if (options_.score_unassigned_with_prior && prior && c.fit.covariance.allFinite() &&
+        c.fit.covariance(2, 2) > prior->covariance(2, 2) && c.fit.covariance.determinant() > 0.0) {
+      const Eigen::Matrix3d If = c.fit.covariance.inverse(), Ip = prior->covariance.inverse();
+      Eigen::Vector3d xp = prior->mean;
+      const Eigen::Vector3d xf = c.fit.X_VP.Vector();
+      xp.z() = xf.z() + WrapAngle(xp.z() - xf.z());
+      P_sc = (If + Ip).inverse();
+      const Eigen::Vector3d x = P_sc * (If * xf + Ip * xp);
+      X_sc = Pose2::FromVector(x);
+    }
+    const Pose2 X_PV = Inverse(X_sc);
     std::vector<bool> used_occluders(det.segments.size(), false);
     for (int j = 0; j < n_blocks; ++j) {
       if (c.hypothesis.segment_of_block[j] >= 0) continue;
@@ -1192,17 +1209,17 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       // when most of its columns see a surface nearer than its face (a load or an
       // object in front), log_hidden when not.
       const Block& b = pallet_.front_blocks[j];
-      const auto ur = camera_.Project(c.fit.X_VP.TransformPoint({0.0, b.center_y_m - 0.5 * b.width_m}));
-      const auto ul = camera_.Project(c.fit.X_VP.TransformPoint({0.0, b.center_y_m + 0.5 * b.width_m}));
+      const auto ur = camera_.Project(X_sc.TransformPoint({0.0, b.center_y_m - 0.5 * b.width_m}));
+      const auto ul = camera_.Project(X_sc.TransformPoint({0.0, b.center_y_m + 0.5 * b.width_m}));
       if (!(ur && ul && camera_.InImage(*ur) && camera_.InImage(*ul))) continue;
       const double u_lo = std::min(ur->x(), ul->x()), u_hi = std::max(ur->x(), ul->x());
       // Nearer by the jump threshold and by three stds of the face's predicted depth (a
       // pose from one block can put the others' faces centimetres off; their own
       // surfaces are then not occluders).
-      const double face_x = c.fit.X_VP.TransformPoint({0.0, b.center_y_m}).x();
-      const Eigen::RowVector3d J(1.0, 0.0, -std::cos(c.fit.X_VP.theta) * b.center_y_m);
+      const double face_x = X_sc.TransformPoint({0.0, b.center_y_m}).x();
+      const Eigen::RowVector3d J(1.0, 0.0, -std::cos(X_sc.theta) * b.center_y_m);
       const double margin =
-          options_.range_jump_m + 3.0 * std::sqrt(std::max(0.0, (J * c.fit.covariance * J.transpose())(0, 0)));
+          options_.range_jump_m + 3.0 * std::sqrt(std::max(0.0, (J * P_sc * J.transpose())(0, 0)));
       // A block-sized segment this hypothesis leaves unassigned, over most of the block's
       // columns, at its face or in front of it (within occluder_depth_span_m) and
       // parallel to it: the load or object hiding it. Scored as that occluder (placed
@@ -1220,14 +1237,14 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const Segment& sk = det.segments[k];
         if (2.0 * (std::min(sk.u_right_px, u_hi) - std::max(sk.u_left_px, u_lo)) < u_hi - u_lo) continue;
         const Eigen::Vector2d p_P = X_PV.TransformPoint({l.x, l.y});
-        const double sd = std::sqrt(l.var_x + (J * c.fit.covariance * J.transpose())(0, 0));
+        const double sd = std::sqrt(l.var_x + (J * P_sc * J.transpose())(0, 0));
         if (p_P.x() > 3.0 * sd + options_.coplanar_sigma_m || p_P.x() < -options_.occluder_depth_span_m) continue;
-        const double ra = std::atan(l.slope) + c.fit.X_VP.theta;
+        const double ra = std::atan(l.slope) + X_sc.theta;
         // Parallel to the front within the segment line's, the slack's and the pose's
         // heading std (a hypothesis of one block has its heading from that block alone).
         const double sa = std::sqrt(l.var_slope / std::pow(1.0 + l.slope * l.slope, 2) +
                                     options_.parallel_sigma_rad * options_.parallel_sigma_rad +
-                                    std::max(0.0, c.fit.covariance(2, 2)));
+                                    std::max(0.0, P_sc(2, 2)));
         if (std::abs(ra) > options_.gate_sigmas * sa) continue;
         double gain = -std::log(options_.occluder_depth_span_m) - std::log(sk.width_m + b.width_m) +
                       log_normal(ra, sa) - log_place_clutter + load_band_evidence[k];

@@ -692,6 +692,7 @@ TEST(RenderedFrames, NeighboursSidesOverTheBoardAreNotTheBlocksOwn) {
                        {3.556588412039253, 0.010173335518650378, 0.019029867859643421});
   PerceptionOptions with;
   with.log_occluder_prior = kLoadlessOccluderPrior;  // the clutter pallets' rate mends or breaks it (above)
+  with.score_unassigned_with_prior = false;  // the lone block's neighbours scored with the prior mend it too
   PerceptionOptions without = with;  // found or not within the whole window, as before
   without.deck_near_half_window_px = without.band_edge_half_window_px;
   without.deck_edge_rate_block = 0.05;
@@ -790,6 +791,35 @@ TEST(RenderedFrames, SideFacesSeenEndIsNotTheBlocksCorner) {
       EXPECT_TRUE(far_end_used);
       EXPECT_GT(std::abs(y_error), 0.005) << "the edge pulls the block's side out";
       EXPECT_GT(Nees(h, c.frame.truth.X_VP), 100.0);
+    }
+  }
+}
+
+// Clutter 4 m, frame 31 (`palletdock accuracy --scenario scenarios/clutter.json --frames
+// 200 --scenes 200`): only the right block is in view; loads hang in front of the left
+// and middle blocks' places. The right block alone fits 292 mrad off in heading (std
+// 117 mrad: 34 samples over 94 mm at 4 m), and at that heading its neighbours' places
+// miss the loads, so they cost 9.2 nats as hidden and "none" ranks first. Scored at the
+// pose the fit and the prior (2 deg) give together, they are the loads' occluded
+// blocks, and the right block's reading ranks first; its pose is still the fit's.
+TEST(RenderedFrames, LoneFarBlocksNeighboursAreScoredWhereThePriorPutsThem) {
+  const ClutterFrame c(3101006, 100600031, {4.0025550316194183, -0.002634817474568416, 0.0057089879434408207},
+                       {3.9664846408473697, -0.0076479742069839023, 0.00048497241844779482});
+  for (int j = 0; j < 3; ++j) EXPECT_EQ(mission::FaceInView(j, c.frame.truth), j == 0) << "block " << j;
+  for (const bool on : {true, false}) {
+    SCOPED_TRACE(on ? "scored with the prior" : "scored at the fit's pose");
+    PerceptionOptions o;
+    o.score_unassigned_with_prior = on;
+    PerceptionDetails d;
+    const Observation obs = c.Read(o, &d);
+    ASSERT_TRUE(obs.HasPose()) << obs.message;
+    if (on) {
+      EXPECT_FALSE(mission::NoneRanksFirst(obs, d));
+      EXPECT_TRUE(mission::BestReadingIsTrue(obs, d, c.frame.truth)) << obs.hypotheses.front().label;
+      EXPECT_EQ(obs.hypotheses.front().segment_of_block[1], -1);
+      EXPECT_EQ(obs.hypotheses.front().segment_of_block[2], -1);
+    } else {
+      EXPECT_TRUE(mission::NoneRanksFirst(obs, d));
     }
   }
 }

@@ -344,6 +344,15 @@ struct PerceptionOptions {
   /// frame 6: the end read 14 px inside the block's side, y 4.8 mm off against a std of
   /// 0.31 mm). 0: off.
   int stripe_end_occlusion_rows{4};
+  /// With a prior whose heading variance is below the fit's (one far block read), the
+  /// blocks a hypothesis leaves unassigned are scored (hidden, occluded by a segment, or
+  /// behind a nearer surface) at the pose the fit and the prior give together, the two
+  /// combined by their information, instead of at the fit's own pose. Clutter 4 m frame
+  /// 31: the right block alone fits 292 mrad off (std 117); at that heading its
+  /// neighbours' places miss the loads hiding them, cost 9.2 nats as hidden, and "none"
+  /// ranks first. The observation's poses and covariances are the fits'. false: the fit's
+  /// pose (until stop 29).
+  bool score_unassigned_with_prior{true};
   FrontFitOptions fit{};
 
   /// @throws ValidationError naming the field.
