@@ -8,6 +8,7 @@
 #include <numbers>
 #include <limits>
 #include <cstdio>
+#include <functional>
 #include <opencv2/imgproc.hpp>
 #include <random>
 
@@ -758,6 +759,25 @@ TEST(RenderedFrames, NoneIsRankedWithThePriorAsTheHypothesesAre) {
   }
 }
 
+// The first hypothesis of frame c read with o, which must be a pose whose association
+// is true and which has edges; whether one of its edges is `edge`; its y error.
+struct FrontReading {
+  PoseHypothesis h;
+  bool edge_found{false};
+  double y_error{0.0};
+};
+void ReadTrueFront(const ClutterFrame& c, const PerceptionOptions& o,
+                   const std::function<bool(const EdgeFeature&)>& edge, FrontReading* out) {
+  PerceptionDetails d;
+  const Observation obs = c.Read(o, &d);
+  ASSERT_TRUE(obs.HasPose()) << obs.message;
+  out->h = obs.hypotheses.front();
+  ASSERT_TRUE(mission::TrueAssociation(out->h, d, c.frame.truth)) << out->h.label;
+  ASSERT_FALSE(d.edges.empty());
+  for (const EdgeFeature& e : d.edges.front()) out->edge_found = out->edge_found || edge(e);
+  out->y_error = out->h.X_VP.y - c.frame.truth.X_VP.y;
+}
+
 // Frame 120 at 2.5 m of `palletdock accuracy --scenario scenarios/clutter.json --frames
 // 200 --scenes 200`: the right block's inner side face is in view and the stripe runs
 // on it from the corner (u 811.6) out to u 803; the image edge at u 801.9 is where that
@@ -773,16 +793,12 @@ TEST(RenderedFrames, SideFacesSeenEndIsNotTheBlocksCorner) {
     SCOPED_TRACE(on ? "bounded by the side face" : "the predicted far end alone");
     PerceptionOptions o;
     o.side_face_samples_bound_edges = on;
-    PerceptionDetails d;
-    const Observation obs = c.Read(o, &d);
-    ASSERT_TRUE(obs.HasPose()) << obs.message;
-    const PoseHypothesis& h = obs.hypotheses.front();
-    ASSERT_TRUE(mission::TrueAssociation(h, d, c.frame.truth)) << h.label;
-    ASSERT_FALSE(d.edges.empty());
-    bool far_end_used = false;  // an edge of the right block's left side beyond u 803
-    for (const EdgeFeature& e : d.edges.front())
-      far_end_used = far_end_used || (e.block == 0 && e.side == 1 && e.u_px < 803.0);
-    const double y_error = h.X_VP.y - c.frame.truth.X_VP.y;
+    FrontReading r;  // the edge: the right block's left side beyond u 803
+    ASSERT_NO_FATAL_FAILURE(
+        ReadTrueFront(c, o, [](const EdgeFeature& e) { return e.block == 0 && e.side == 1 && e.u_px < 803.0; }, &r));
+    const PoseHypothesis& h = r.h;
+    const bool far_end_used = r.edge_found;
+    const double y_error = r.y_error;
     if (on) {
       EXPECT_FALSE(far_end_used);
       EXPECT_LT(std::abs(y_error), 3.0 * std::sqrt(h.covariance(1, 1))) << y_error;
@@ -883,16 +899,16 @@ TEST(RenderedFrames, StripeHiddenByALoadsFaceEndsNoBlock) {
     SCOPED_TRACE(rows > 0 ? "the hidden end not read" : "every stripe end read");
     PerceptionOptions o;
     o.stripe_end_occlusion_rows = rows;
-    PerceptionDetails d;
-    const Observation obs = c.Read(o, &d);
-    ASSERT_TRUE(obs.HasPose()) << obs.message;
-    const PoseHypothesis& h = obs.hypotheses.front();
-    ASSERT_TRUE(mission::TrueAssociation(h, d, c.frame.truth)) << h.label;
-    ASSERT_FALSE(d.edges.empty());
-    bool hidden_end = false;  // the middle block's left stripe end at u 552.5
-    for (const EdgeFeature& e : d.edges.front())
-      hidden_end = hidden_end || (e.block == 1 && e.side == 1 && e.kind == EdgeKind::kBevelOuter && e.u_px > 548.0);
-    const double y_error = h.X_VP.y - c.frame.truth.X_VP.y;
+    FrontReading r;  // the edge: the middle block's left stripe end at u 552.5
+    ASSERT_NO_FATAL_FAILURE(ReadTrueFront(
+        c, o,
+        [](const EdgeFeature& e) {
+          return e.block == 1 && e.side == 1 && e.kind == EdgeKind::kBevelOuter && e.u_px > 548.0;
+        },
+        &r));
+    const PoseHypothesis& h = r.h;
+    const bool hidden_end = r.edge_found;
+    const double y_error = r.y_error;
     if (rows > 0) {
       EXPECT_FALSE(hidden_end);
       EXPECT_LT(std::abs(y_error), 3.0 * std::sqrt(h.covariance(1, 1))) << y_error;
