@@ -9,6 +9,7 @@
 #include <limits>
 #include <numbers>
 #include <sstream>
+#include <tuple>
 
 #include "palletdock/estimator/consistency.h"
 #include "palletdock/model/se2.h"
@@ -59,6 +60,37 @@ std::vector<double> WeighedByTrack(const Observation& o, std::vector<double> log
     log_q[j] += g.LogDensity(o.hypotheses[j].X_VP.Vector());
   }
   return log_q;
+}
+
+// The point of the pallet frame (pallet coordinates) about which a reading's heading
+// error turns it: where the reading's position is uncorrelated with its heading. For a
+// block read alone it is that block's front, 0.35 m from the origin.
+Eigen::Vector2d CentreOfRotation(const Eigen::Vector3d& z, const Eigen::Matrix3d& P) {
+  // Cov(p + R(theta) c, theta) = P_p,theta + R(theta) S c var(theta) = 0, S = [[0,-1],[1,0]],
+  // S^-1 = -S.
+  Eigen::Matrix2d S;
+  S << 0.0, -1.0, 1.0, 0.0;
+  return S * Rotation2(-z.z()) * P.block<2, 1>(0, 2) / P(2, 2);
+}
+
+// A reading z (pose at the origin, covariance P from its fit at z's heading) restated
+// at heading theta_l: the reading is Gaussian in its pose at its centre of rotation c,
+// z_c = (p + R(theta) c, theta); the filter's measurement function there,
+// g(x) = (x_p + R(x_theta) c, x_theta), linearised at heading theta_l with Jacobian
+// H, turns into the direct measurement z' = x_l + H^-1 (z_c - g(x_l)) with error
+// M e, M = H^-1 J (J: g's Jacobian at z). Returns z' and M; theta_l = z's heading gives
+// z and I.
+std::pair<Eigen::Vector3d, Eigen::Matrix3d> Relinearised(const Eigen::Vector3d& z, const Eigen::Vector2d& c,
+                                                          double theta_l) {
+  Eigen::Matrix2d S;
+  S << 0.0, -1.0, 1.0, 0.0;
+  const Eigen::Matrix2d Ro = Rotation2(z.z()), Rl = Rotation2(theta_l);
+  const double dtheta = WrapAngle(z.z() - theta_l);
+  Eigen::Vector3d zl = z;
+  zl.head<2>() += (Ro - Rl) * c - Rl * S * c * dtheta;
+  Eigen::Matrix3d M = Eigen::Matrix3d::Identity();
+  M.block<2, 1>(0, 2) = (Ro - Rl) * S * c;
+  return {zl, M};
 }
 
 void ValidateObservation(const Observation& o, double belief_time_s) {
@@ -129,6 +161,8 @@ bool EstimatorOptions::IsValid(std::string* error) const {
     os << "clutter_probability: must be in [0, 1) (" << clutter_probability << ")";
   else if (!(std::isfinite(clutter_density) && clutter_density > 0.0))
     os << "clutter_density: must be finite and > 0 (" << clutter_density << ")";
+  else if (anchored_iterations < 0 || anchored_iterations > 20)
+    os << "anchored_iterations: must be in [0, 20] (" << anchored_iterations << ")";
   else if (max_consecutive_misses < 1)
     os << "max_consecutive_misses: must be >= 1 (" << max_consecutive_misses << ")";
   else if (reinitialise_after_gated < 0)
@@ -213,6 +247,10 @@ Eigen::Matrix3d SqrtPsd(const Eigen::Matrix3d& a, bool inverse) {
 const Eigen::Matrix3d& Estimator::PostureB(const Observation& o, State* s) const {
   if (!s->posture_b) {
     s->posture_b = Eigen::Matrix3d::Zero();
+    if (!o.hypotheses.empty()) {
+      const PoseHypothesis& h = o.hypotheses.front();
+      s->posture_b_at = {h.X_VP.Vector(), CentreOfRotation(h.X_VP.Vector(), h.covariance)};
+    }
     if (!o.hypotheses.empty() && o.hypotheses.front().posture_covariance) {
       // The producer's own split (perception's: its edges' common part).
       s->posture_b = *o.hypotheses.front().posture_covariance;
@@ -263,11 +301,11 @@ bool ExtendsHistory(const std::string& label, const std::string& key) {
 }
 }  // namespace
 
-const Estimator::Sensitivities* Estimator::PostureSensitivity(const std::string& label, const State& s) {
-  const Sensitivities* found = nullptr;
+const Estimator::PostureSensitivityEntry* Estimator::PostureSensitivity(const std::string& label, const State& s) {
+  const PostureSensitivityEntry* found = nullptr;
   std::size_t longest = 0;
-  for (const auto& [key, S] : s.posture_s)
-    if (key.size() >= longest && ExtendsHistory(label, key)) found = &S, longest = key.size();
+  for (const auto& [key, e] : s.posture_s)
+    if (key.size() >= longest && ExtendsHistory(label, key)) found = &e, longest = key.size();
   return found;
 }
 
@@ -339,7 +377,8 @@ void Estimator::Initialise(const Observation& o, const std::vector<double>& log_
     Gaussian3 g{z, Symmetric(FrameCovariance(OwnCovariance(h, S), B) + S_sigma * S.transpose())};
     const double w = std::isfinite(lse) ? std::exp(log_p[j] - lse) : 1.0;  // none finite: alike
     mixture.components.push_back({w, g, ChildLabel("", h.label, j)});
-    s->posture_s.emplace_back(mixture.components.back().label, S);
+    s->posture_s.emplace_back(mixture.components.back().label,
+                              PostureSensitivityEntry{S, {z, CentreOfRotation(z, h.covariance)}});
     ConsiderCross cr = ConsiderCross::Zero();
     if (options_.systematic == SystematicNoise::kConsider) cr.leftCols<kConsiderParameters>() = -S_sigma;
     cr.rightCols<3>() = -B;
@@ -416,11 +455,13 @@ UpdateSummary Estimator::Update(const Observation& o) {
   // with the posture enough (theta) for that to matter (docs/estimator.md).
   std::vector<Sensitivities> sensitivity;
   std::vector<Eigen::Matrix3d> own;
+  std::vector<Eigen::Vector2d> centre;
   for (const PoseHypothesis& h : o.hypotheses) {
     sensitivity.push_back(Sensitivity(h));
     own.push_back(OwnCovariance(h, sensitivity.back()));
+    centre.push_back(CentreOfRotation(h.X_VP.Vector(), h.covariance));
   }
-  std::vector<std::pair<std::string, Sensitivities>> new_posture_s;
+  std::vector<std::pair<std::string, PostureSensitivityEntry>> new_posture_s;
   const Eigen::Matrix3d B = PostureB(o, &next);
   const auto& parents = next.belief.mixture.components;
   std::vector<bool> accepted(o.hypotheses.size(), false);  // by some component
@@ -430,35 +471,71 @@ UpdateSummary Estimator::Update(const Observation& o) {
     const Eigen::Matrix3d& P = parent.gaussian.covariance;
     const ConsiderCross& C = next.cross[i];
     const double log_w_parent = std::log(parent.weight);
-    const Sensitivities* posture_S = PostureSensitivity(parent.label, next);
+    const PostureSensitivityEntry* posture_S = PostureSensitivity(parent.label, next);
     for (std::size_t j = 0; j < o.hypotheses.size(); ++j) {
       const PoseHypothesis& h = o.hypotheses[j];
-      const Sensitivities& S = posture_S != nullptr ? *posture_S : sensitivity[j];
-      const Sensitivities S_sigma = S * consider_variance_.asDiagonal();
-      const Eigen::Matrix3d systematic = S_sigma * S.transpose();
+      const Sensitivities& S_h = posture_S != nullptr ? posture_S->S : sensitivity[j];
       const Sensitivities C_c = C.leftCols<kConsiderParameters>();
-      const Eigen::Matrix3d C_b = C.rightCols<3>();
-      // Cov(x, z) and Cov(z): z = x + S c + b + v, b the posture's common error (its
-      // covariance B is part of the hypothesis's R; its cross with x is C_b).
-      Eigen::Matrix3d P_xz = P + C_b,
-                      S_inn = P + FrameCovariance(own[j], B) + C_b + C_b.transpose();
-      if (consider) {
-        P_xz += C_c * S.transpose();
-        S_inn += C_c * S.transpose() + S * C_c.transpose() + systematic;
-      } else if (options_.systematic == SystematicNoise::kWhite) {
-        S_inn += systematic;
-      }
-      S_inn = Symmetric(S_inn);
-      // Cov(z, [c b])^T = [C_c + S Sigma_c, C_b + B]: what the update takes from the
-      // cross-covariance.
+      // The reading restated at heading theta_l (anchored_update): z' = x + M (S c + b + v);
+      // M = I and z' = z without it.
+      Eigen::Vector3d z, nu;
+      Eigen::Matrix3d Mj, P_xz, S_inn;
+      Sensitivities S;
       ConsiderCross P_zc;
-      P_zc.leftCols<kConsiderParameters>() = C_c + S_sigma;
-      P_zc.rightCols<3>() = C_b + B;
-      Eigen::Vector3d nu = h.X_VP.Vector() - m;
-      nu.z() = WrapAngle(nu.z());
-      const Eigen::LLT<Eigen::Matrix3d> llt(S_inn);
-      assert(llt.info() == Eigen::Success);  // P and R are positive definite
-      const double d2 = nu.dot(llt.solve(nu));
+      std::optional<Eigen::LLT<Eigen::Matrix3d>> llt;
+      const auto linearise = [&](double theta_l) {
+        // The common error b and the consider sensitivity are those of the posture's
+        // readings that fixed them, as those readings' fits linearised them: restated
+        // through those readings, so that every frame at the posture sees the same b.
+        z = h.X_VP.Vector();
+        Mj.setIdentity();
+        Eigen::Matrix3d M_b = Mj, M_s = Mj;
+        if (options_.anchored_update) {
+          std::tie(z, Mj) = Relinearised(z, centre[j], theta_l);
+          M_b = Relinearised(next.posture_b_at.pose, next.posture_b_at.centre, theta_l).second;
+          M_s = posture_S != nullptr ? Relinearised(posture_S->at.pose, posture_S->at.centre, theta_l).second : Mj;
+        }
+        S = M_s * S_h;
+        const Sensitivities S_sigma = S * consider_variance_.asDiagonal();
+        const Eigen::Matrix3d C_b = C.rightCols<3>() * M_b.transpose();
+        // Cov(x, z) and Cov(z): z = x + S c + b + v, b the posture's common error (its
+        // covariance B is part of the hypothesis's R; its cross with x is C_b).
+        P_xz = P + C_b;
+        S_inn = P + FrameCovariance(Mj * own[j] * Mj.transpose(), M_b * B * M_b.transpose()) + C_b + C_b.transpose();
+        if (consider) {
+          P_xz += C_c * S.transpose();
+          S_inn += C_c * S.transpose() + S * C_c.transpose() + S_sigma * S.transpose();
+        } else if (options_.systematic == SystematicNoise::kWhite) {
+          S_inn += S_sigma * S.transpose();
+        }
+        // Second order in the component's heading (the measurement function's
+        // curvature, d2g/dtheta2 = -R(theta) c; a second-order EKF's terms): E[g(x)] =
+        // g(m) - R c P_tt / 2, and Cov(g(x)) gains (R c)(R c)^T P_tt^2 / 2. Both lie in
+        // the position rows, which H^-1 leaves as they are.
+        if (options_.anchored_update) {
+          const Eigen::Vector2d rc = Rotation2(theta_l) * centre[j];
+          z.head<2>() += 0.5 * P(2, 2) * rc;
+          S_inn.topLeftCorner<2, 2>() += 0.5 * P(2, 2) * P(2, 2) * rc * rc.transpose();
+        }
+        S_inn = Symmetric(S_inn);
+        // Cov(z, [c b])^T = [C_c + S Sigma_c, C_b + M B]: what the update takes from the
+        // cross-covariance.
+        P_zc.leftCols<kConsiderParameters>() = C_c + S_sigma;
+        P_zc.rightCols<3>() = C.rightCols<3>() + M_b * B;
+        nu = z - m;
+        nu.z() = WrapAngle(nu.z());
+        llt.emplace(S_inn);
+        assert(llt->info() == Eigen::Success);  // P and R are positive definite
+      };
+      // Iterated: each pass re-linearises at the heading the last one updated to (the
+      // iterated EKF's Gauss-Newton steps on prior and reading).
+      linearise(m.z());
+      for (int it = 0; options_.anchored_update && it < options_.anchored_iterations; ++it) {
+        const Eigen::Matrix3d K = llt->solve(P_xz.transpose()).transpose();
+        const Eigen::Vector3d x = m + K * nu;
+        linearise(WrapAngle(x.z()));
+      }
+      const double d2 = nu.dot(llt->solve(nu));
       smallest_d2 = std::min(smallest_d2, d2);
       if (!(d2 <= gate_d2_)) {
         ++summary.gated;
@@ -468,16 +545,17 @@ UpdateSummary Estimator::Update(const Observation& o) {
       // The weight scores the pose against the prediction with the covariance of what the
       // hypothesis's log-likelihood left unscored (its first block alone), where given:
       // the fit's covariance in its place, their difference added where it is positive.
-      double d2_w = d2, log_det = 2.0 * llt.matrixL().toDenseMatrix().diagonal().array().log().sum();
+      double d2_w = d2, log_det = 2.0 * llt->matrixL().toDenseMatrix().diagonal().array().log().sum();
       if (options_.anchor_scoring && h.anchor_covariance) {
-        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(Symmetric(*h.anchor_covariance - h.covariance));
+        const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(
+            Symmetric(Mj * (*h.anchor_covariance - h.covariance) * Mj.transpose()));
         const Eigen::Matrix3d extra =
             es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).asDiagonal() * es.eigenvectors().transpose();
         const Eigen::LLT<Eigen::Matrix3d> llt_w(Symmetric(S_inn + extra));
         d2_w = nu.dot(llt_w.solve(nu));
         log_det = 2.0 * llt_w.matrixL().toDenseMatrix().diagonal().array().log().sum();
       }
-      const Eigen::Matrix3d K = llt.solve(P_xz.transpose()).transpose();  // P_xz S^-1
+      const Eigen::Matrix3d K = llt->solve(P_xz.transpose()).transpose();  // P_xz S^-1
       MixtureComponent child;
       child.gaussian.mean = m + K * nu;
       child.gaussian.mean.z() = WrapAngle(child.gaussian.mean.z());
@@ -485,7 +563,8 @@ UpdateSummary Estimator::Update(const Observation& o) {
       child.gaussian.covariance =
           Symmetric(P - K * P_xz.transpose() - P_xz * K.transpose() + K * S_inn * K.transpose());
       child.label = ChildLabel(parent.label, h.label, j);
-      if (posture_S == nullptr) new_posture_s.emplace_back(child.label, S);
+      if (posture_S == nullptr)
+        new_posture_s.emplace_back(child.label, PostureSensitivityEntry{S_h, {h.X_VP.Vector(), centre[j]}});
       children.push_back(std::move(child));
       ConsiderCross child_c = C - K * P_zc;
       if (!consider) child_c.leftCols<kConsiderParameters>().setZero();

@@ -182,6 +182,9 @@ TEST(EstimatorOptions, ValidateNamesTheField) {
   o.reduction.prune_weight = -1.0;
   EXPECT_EQ(ErrorOf([&] { o.Validate(); }), "estimator_options.reduction.prune_weight: must be in [0, 1) (-1)");
   o = EstimatorOptions{};
+  o.anchored_iterations = -1;
+  EXPECT_EQ(ErrorOf([&] { o.Validate(); }), "estimator_options.anchored_iterations: must be in [0, 20] (-1)");
+  o = EstimatorOptions{};
   o.process_noise_per_s.y() = kNaN;
   EXPECT_EQ(ErrorOf([&] { o.Validate(); }),
             "estimator_options.process_noise_per_s[1]: must be finite and >= 0 (nan)");

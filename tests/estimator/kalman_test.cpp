@@ -25,6 +25,10 @@ EstimatorOptions LinearOptions() {
   EstimatorOptions o;
   o.systematic = SystematicNoise::kIgnore;
   o.gate_probability = 1.0 - 1e-12;  // no gating in the closed-form comparison
+  // The linear measurement z = x + v: the anchored update restates a reading whose
+  // position is correlated with its heading at its centre of rotation, which is not
+  // linear in x.
+  o.anchored_update = false;
   return o;
 }
 
@@ -315,6 +319,7 @@ TEST(Estimator, ConsidersTheBlockSizesAcrossFramesOfOnePallet) {
   const Eigen::Matrix3d shared = worn.wear_sigma_m * worn.wear_sigma_m * S * S.transpose();
   EstimatorOptions o;
   o.gate_probability = 1.0 - 1e-12;
+  o.anchored_update = false;  // the linear z = x + S s + v (random S turns the pose about a point)
   Estimator est(o, std::nullopt, &model);
   Estimator white(o, std::nullopt, &model);  // the same frames without their sensitivity
   const int k = 4;
@@ -472,6 +477,88 @@ TEST(Estimator, FramesAtOnePostureKeepTheFirstFramesCalibrationSensitivity) {
   const Eigen::Matrix3d moved_same = run({1.0, 1.0, 1.0}, true);
   const Eigen::Matrix3d moved_varied = run({1.0, 1.0, 0.8}, true);
   EXPECT_GT((moved_varied - moved_same).norm(), 1e-6 * moved_same.norm());
+}
+
+// A reading whose position is uncorrelated with its heading is centred on the origin:
+// the anchored update restates it at the origin itself (M = I, no curvature), and is
+// the direct one to round-off, with the consider parameters and the posture's common
+// error as in every run.
+TEST(Estimator, AReadingCentredOnTheOriginUpdatesAsADirectMeasurement) {
+  const MeasurementModel model(CameraParams{}, PalletDescription{}, SensorNoise{});
+  const Pose2 X{2.5, 0.04, -0.05};
+  const Gaussian3 prior{X.Vector() + Eigen::Vector3d(0.02, -0.01, 0.03),
+                        Eigen::Vector3d(4e-4, 4e-4, 4e-3).asDiagonal()};
+  EstimatorOptions direct;
+  direct.anchored_update = false;
+  Estimator anchored(EstimatorOptions{}, prior, &model), plain(direct, prior, &model);
+  for (int k = 0; k < 3; ++k) {
+    Observation o;
+    o.time_s = 1.0 + k;
+    o.status = ObservationStatus::kOk;
+    o.hypotheses = {{{X.x + 0.001 * k, X.y - 0.0005 * k, X.theta + 0.002 * k},
+                     Eigen::Vector3d(1e-6, 2e-6, 1e-5).asDiagonal(), 0.0, "L-M-R", {0, 1, 2}}};
+    ASSERT_EQ(anchored.Update(o).outcome, plain.Update(o).outcome);
+    const Gaussian3& a = anchored.belief().mixture.components.front().gaussian;
+    const Gaussian3& b = plain.belief().mixture.components.front().gaussian;
+    EXPECT_LT((a.mean - b.mean).norm(), 1e-12) << "frame " << k;
+    EXPECT_LT((a.covariance - b.covariance).norm(), 1e-12 * b.covariance.norm()) << "frame " << k;
+  }
+}
+
+// Three frames of a block read alone, 0.35 m beside the origin: each is Gaussian in the
+// block's own pose (2 mm, 1.8 mm, heading std 0.1 rad, independent), and perception
+// reports it at the origin with the covariance linearised at its own heading. The
+// truth is drawn from the prior. Fused as direct measurements of the origin, the track
+// takes the frames' heading errors for the origin's lateral position (NEES ~11); fused
+// about the block, the mean NEES is 3 within its Monte Carlo tolerance: over n = 1000
+// trials a consistent filter's mean NEES is 3 with a std of sqrt(2 * 3 / n) = 0.077;
+// 4 of them is 0.31.
+TEST(Estimator, LoneBlockReadingsFuseConsistentlyAboutTheirBlock) {
+  const int trials = 1000, frames = 3;
+  const Eigen::Vector2d block(0.0, 0.35);
+  const Eigen::Vector3d block_sd(0.002, 0.0018, 0.1);
+  Eigen::Matrix2d S;
+  S << 0.0, -1.0, 1.0, 0.0;
+  const auto mean_nees = [&](bool anchored) {
+    std::mt19937_64 rng(7);
+    std::normal_distribution<double> n01;
+    double sum = 0.0;
+    for (int t = 0; t < trials; ++t) {
+      const Eigen::Vector3d prior_sd(0.087, 0.087, 0.2);
+      const Eigen::Vector3d truth = Eigen::Vector3d(4.0, 0.05, 0.02) +
+                                    prior_sd.cwiseProduct(Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
+      EstimatorOptions o;
+      o.systematic = SystematicNoise::kIgnore;
+      o.use_none_likelihood = false;
+      o.gate_probability = 1.0 - 1e-12;  // every frame fused: the filters, not the gate, compared
+      o.anchored_update = anchored;
+      Estimator est(o, Gaussian3{{4.0, 0.05, 0.02}, prior_sd.cwiseAbs2().asDiagonal()});
+      for (int f = 0; f < frames; ++f) {
+        const Eigen::Vector3d e = block_sd.cwiseProduct(Eigen::Vector3d(n01(rng), n01(rng), n01(rng)));
+        const Eigen::Vector2d block_p = truth.head<2>() + Rotation2(truth.z()) * block + e.head<2>();
+        const double theta = truth.z() + e.z();
+        // The origin 0.35 m from the block read, and its covariance linearised there.
+        Eigen::Matrix3d J = Eigen::Matrix3d::Identity();
+        J.block<2, 1>(0, 2) = -Rotation2(theta) * S * block;
+        const Eigen::Vector2d origin = block_p - Rotation2(theta) * block;
+        Observation obs;
+        obs.time_s = f + 1.0;
+        obs.status = ObservationStatus::kOk;
+        obs.hypotheses = {{{origin.x(), origin.y(), theta},
+                           J * Eigen::Matrix3d(block_sd.cwiseAbs2().asDiagonal()) * J.transpose(), 0.0, "L-_-_", {-1, -1, 0}}};
+        EXPECT_EQ(est.Update(obs).outcome, UpdateSummary::Outcome::kUpdated);
+      }
+      const Gaussian3& g = est.belief().mixture.components.front().gaussian;
+      Eigen::Vector3d err = g.mean - truth;
+      err.z() = WrapAngle(err.z());
+      sum += err.dot(g.covariance.ldlt().solve(err));
+    }
+    return sum / trials;
+  };
+  const double tolerance = 4.0 * std::sqrt(2.0 * 3.0 / trials);
+  const double anchored = mean_nees(true), direct = mean_nees(false);
+  EXPECT_NEAR(anchored, 3.0, tolerance) << "direct " << direct;
+  EXPECT_GT(direct, 3.0 + 10.0 * tolerance) << "anchored " << anchored;
 }
 
 }  // namespace

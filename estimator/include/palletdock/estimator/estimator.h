@@ -3,8 +3,10 @@
 /// relative posture x = X_VP = (x_m, y_m, theta_rad) of the pallet in the vehicle
 /// frame, run as a Gaussian mixture with one component per surviving association
 /// history. Predict uses the motion model of model/motion.h with the odometry's Q_u;
-/// update uses each of an observation's pose hypotheses as a direct pose measurement
-/// z = x + v (H = I, theta innovation wrapped). docs/estimator.md gives the equations.
+/// update uses each of an observation's pose hypotheses as a measurement of the pose at
+/// the hypothesis's centre of rotation (EstimatorOptions::anchored_update; without it
+/// the direct pose measurement z = x + v, H = I, theta innovation wrapped).
+/// docs/estimator.md gives the equations.
 ///
 /// Measurement noise. Perception reports, per hypothesis, the covariance of the
 /// frame's random (pixel) noise. The calibration error of the camera (the model's
@@ -130,6 +132,23 @@ struct EstimatorOptions {
   /// hypotheses are for) never restarts a track, which the inflated gate alone allows
   /// once the track's lateral std passes a few millimetres. +inf: no bound.
   double contradiction_max_offset_m{0.175};
+  /// Fuse each hypothesis as a measurement of the pose at its centre of rotation (the
+  /// point of the pallet about which its heading error turns it, where its position is
+  /// uncorrelated with its heading: a lone block's front, 0.35 m from the origin),
+  /// z_c = g(x) + e with g(x) = (x_p + R(x_theta) c, x_theta), linearised at each
+  /// component's heading (iterated, anchored_iterations) and with g's second-order term
+  /// in the component's heading variance (a second-order EKF). false: the direct
+  /// measurement z = x + v of the origin, linearised by perception at the fit's heading.
+  /// The two agree for a reading centred on the origin (every block read) and for one
+  /// whose heading the component already knows. A lone far block's heading is 0.1-0.3
+  /// rad uncertain; its fit's covariance, linearised at that heading, ties the origin's
+  /// position to the heading along the wrong direction, and the origin's displacement
+  /// is second order in the heading error (0.35 m d^2 / 2) where the direct update has
+  /// none: docs/estimator.md.
+  bool anchored_update{true};
+  /// ... re-linearised this many times more, each at the heading the last pass updated
+  /// the component to (iterated EKF); 0: at the component's predicted heading alone.
+  int anchored_iterations{1};
   SystematicNoise systematic{SystematicNoise::kConsider};
   /// Extra process noise added per second of prediction, diagonal (m^2/s, m^2/s, rad^2/s).
   Eigen::Vector3d process_noise_per_s{Eigen::Vector3d::Zero()};
@@ -198,16 +217,28 @@ class Estimator {
   const EstimatorOptions& options() const { return options_; }
 
  private:
+  // Where a reading's fit linearised the origin's error it reports: the reading's pose
+  // and its centre of rotation (anchored_update restates such an error at another
+  // heading through them).
+  struct LinearisedAt {
+    Eigen::Vector3d pose{Eigen::Vector3d::Zero()};
+    Eigen::Vector2d centre{Eigen::Vector2d::Zero()};
+  };
+  struct PostureSensitivityEntry {
+    Eigen::Matrix<double, 3, kConsiderParameters> S{};
+    LinearisedAt at{};
+  };
   struct State {
     Belief belief{};
     std::vector<ConsiderCross> cross{};
     // The covariance of the current posture's common measurement error, fixed at the
     // posture's first frame (the same error for every frame there) and cleared by a move.
     std::optional<Eigen::Matrix3d> posture_b{};
+    LinearisedAt posture_b_at{};  // the reading posture_b was fixed at
     // The consider sensitivity of each association history at the current posture: the
     // hypothesis's that updated it first there, keyed by the child's label; its later
     // children at the posture take it over. Cleared by a move.
-    std::vector<std::pair<std::string, Eigen::Matrix<double, 3, kConsiderParameters>>> posture_s{};
+    std::vector<std::pair<std::string, PostureSensitivityEntry>> posture_s{};
     int misses{0};
     int gated_streak{0};         // consecutive ok observations gated out entirely
     bool gated_streak_moved{false};  // a move happened within the streak
@@ -228,7 +259,7 @@ class Estimator {
   // pose, the blocks it used), and a filter given those differences as exact reads the
   // calibration out of them and shrinks its covariance below the calibration's part
   // (docs/estimator.md).
-  static const Sensitivities* PostureSensitivity(const std::string& label, const State& s);
+  static const PostureSensitivityEntry* PostureSensitivity(const std::string& label, const State& s);
   // The hypothesis's covariance less what the consider parameters it reports already
   // put into it (its block sizes' part, under kConsider).
   Eigen::Matrix3d OwnCovariance(const PoseHypothesis& h, const Sensitivities& S) const;
