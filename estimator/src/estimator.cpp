@@ -65,12 +65,17 @@ std::vector<double> WeighedByTrack(const Observation& o, std::vector<double> log
 // The point of the pallet frame (pallet coordinates) about which a reading's heading
 // error turns it: where the reading's position is uncorrelated with its heading. For a
 // block read alone it is that block's front, 0.35 m from the origin.
+// A centre further than kMaxCentreM from the origin is no point of the pallet's front
+// (0.4 m to either side): such a covariance (a heading known far better than the
+// position it is tied to) is fused as the direct measurement, c = 0.
+constexpr double kMaxCentreM = 1.0;
 Eigen::Vector2d CentreOfRotation(const Eigen::Vector3d& z, const Eigen::Matrix3d& P) {
   // Cov(p + R(theta) c, theta) = P_p,theta + R(theta) S c var(theta) = 0, S = [[0,-1],[1,0]],
   // S^-1 = -S.
   Eigen::Matrix2d S;
   S << 0.0, -1.0, 1.0, 0.0;
-  return S * Rotation2(-z.z()) * P.block<2, 1>(0, 2) / P(2, 2);
+  const Eigen::Vector2d c = S * Rotation2(-z.z()) * P.block<2, 1>(0, 2) / P(2, 2);
+  return c.allFinite() && c.norm() <= kMaxCentreM ? c : Eigen::Vector2d::Zero();
 }
 
 // A reading z (pose at the origin, covariance P from its fit at z's heading) restated

@@ -505,6 +505,30 @@ TEST(Estimator, AReadingCentredOnTheOriginUpdatesAsADirectMeasurement) {
   }
 }
 
+// A covariance whose heading is known far better than the position tied to it puts the
+// centre of rotation kilometres away: no point of the pallet. Such a reading is fused
+// as the direct measurement (finite, and the same to round-off).
+TEST(Estimator, AReadingWithoutAPlausibleCentreUpdatesAsADirectMeasurement) {
+  const Gaussian3 prior{{3.0, 0.0, 0.0}, Eigen::Vector3d(1e-2, 1e-2, 1e-2).asDiagonal()};
+  Eigen::Matrix3d R = Eigen::Vector3d(1e-4, 1e-4, 1e-16).asDiagonal();
+  R(0, 2) = R(2, 0) = 0.9e-10;  // correlation 0.9: c = 0.9e-10 / 1e-16 m = 900 km
+  EstimatorOptions direct = LinearOptions();
+  EstimatorOptions anchored = direct;
+  anchored.anchored_update = true;
+  Estimator a(anchored, prior), b(direct, prior);
+  Observation o;
+  o.time_s = 1.0;
+  o.status = ObservationStatus::kOk;
+  o.hypotheses = {{{3.01, 0.02, 0.01}, R, 0.0, "L-_-_", {-1, -1, 0}}};
+  ASSERT_EQ(a.Update(o).outcome, UpdateSummary::Outcome::kUpdated);
+  ASSERT_EQ(b.Update(o).outcome, UpdateSummary::Outcome::kUpdated);
+  const Gaussian3& ga = a.belief().mixture.components.front().gaussian;
+  const Gaussian3& gb = b.belief().mixture.components.front().gaussian;
+  ASSERT_TRUE(ga.mean.allFinite() && ga.covariance.allFinite());
+  EXPECT_LT((ga.mean - gb.mean).norm(), 1e-12);
+  EXPECT_LT((ga.covariance - gb.covariance).norm(), 1e-12 * gb.covariance.norm());
+}
+
 // Three frames of a block read alone, 0.35 m beside the origin: each is Gaussian in the
 // block's own pose (2 mm, 1.8 mm, heading std 0.1 rad, independent), and perception
 // reports it at the origin with the covariance linearised at its own heading. The
