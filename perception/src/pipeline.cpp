@@ -119,6 +119,9 @@ void PerceptionOptions::Validate(const std::string& name) const {
   if (!(above_stripe_margin_m >= 0.0 && above_stripe_margin_m <= 0.1))
     throw ValidationError(name + ".above_stripe_margin_m",
                           "must be in [0, 0.1] m (" + FormatNumber(above_stripe_margin_m) + ")");
+  if (!(above_stripe_covered_fraction > 0.0))
+    throw ValidationError(name + ".above_stripe_covered_fraction",
+                          "must be > 0 (" + FormatNumber(above_stripe_covered_fraction) + ")");
   if (!(below_stripe_window_fraction >= 0.0 && below_stripe_window_fraction <= 1.0))
     throw ValidationError(name + ".below_stripe_window_fraction",
                           "must be in [0, 1] (" + FormatNumber(below_stripe_window_fraction) + ")");
@@ -782,17 +785,22 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     }
   }
   // Per candidate segment, the fraction of its middle half's samples on a surface that
-  // ends just below the stripe (PerceptionOptions::below_stripe_window_fraction).
+  // ends just below the stripe (PerceptionOptions::below_stripe_window_fraction), and
+  // the fraction under another surface's end just above it (above_stripe_covered_fraction).
   det.below_stripe_edge.assign(det.segments.size(), kNaN);
   det.surface_ends_below.assign(det.segments.size(), kNaN);
-  if (options_.below_stripe_evidence) {
-    for (int k : cand) {
-      const Segment& sk = det.segments[k];
-      const int trim = sk.Samples() >= 8 ? sk.Samples() / 4 : 0;
-      int ends = 0, n = 0;
-      for (int i = sk.first + trim; i <= sk.last - trim; ++i, ++n) ends += det.peaks[static_cast<std::size_t>(i)].surface_edge > 0;
-      if (n > 0) det.surface_ends_below[static_cast<std::size_t>(k)] = static_cast<double>(ends) / n;
+  det.surface_ends_above.assign(det.segments.size(), kNaN);
+  for (int k : cand) {
+    const Segment& sk = det.segments[k];
+    const int trim = sk.Samples() >= 8 ? sk.Samples() / 4 : 0;
+    int below = 0, above = 0, n = 0;
+    for (int i = sk.first + trim; i <= sk.last - trim; ++i, ++n) {
+      below += det.peaks[static_cast<std::size_t>(i)].surface_edge > 0;
+      above += det.peaks[static_cast<std::size_t>(i)].surface_edge < 0;
     }
+    if (n == 0) continue;
+    if (options_.below_stripe_evidence) det.surface_ends_below[static_cast<std::size_t>(k)] = static_cast<double>(below) / n;
+    det.surface_ends_above[static_cast<std::size_t>(k)] = static_cast<double>(above) / n;
   }
   // Per candidate segment, the strongest horizontal edge of the face in a band of rows
   // above or below its stripe, in G + B (the below- and above-stripe evidence).
@@ -923,6 +931,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   auto above_evidence = [&](int k, double rate) {
     const double s = det.above_stripe_edge[static_cast<std::size_t>(k)];
     if (!std::isfinite(s)) return 0.0;
+    const double covered = det.surface_ends_above[static_cast<std::size_t>(k)];
+    if (std::isfinite(covered) && covered >= options_.above_stripe_covered_fraction) return 0.0;
     const double rc = options_.above_edge_rate_clutter;
     return s >= options_.above_stripe_edge_min ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
   };

@@ -414,6 +414,9 @@ void PeakOptions::Validate(const std::string& name) const {
   if (!std::isfinite(two_surface_filtered_min) || two_surface_filtered_min < 0.0)
     throw ValidationError(name + ".two_surface_filtered_min",
                           "must be >= 0 (" + std::to_string(two_surface_filtered_min) + ")");
+  if (!(two_surface_member_fraction >= 0.0 && two_surface_member_fraction <= 0.5))
+    throw ValidationError(name + ".two_surface_member_fraction",
+                          "must be in [0, 0.5] (" + std::to_string(two_surface_member_fraction) + ")");
 }
 
 std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, const std::vector<StripeLine>& lines,
@@ -454,8 +457,16 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
   };
   // Of two background levels about pixel i: the level of the surface pixel i belongs to
   // (the nearer green + blue) when they are two surfaces, else the larger.
-  auto level = [two_surfaces](const Column& col, int i, float a, float gb_a, float b, float gb_b) {
-    if (two_surfaces(a, gb_a, b, gb_b)) return std::abs(col.gb[i] - gb_a) < std::abs(col.gb[i] - gb_b) ? a : b;
+  // A pixel whose green + blue lies between the two sides' and farther than
+  // two_surface_member_fraction of their difference from either is on the boundary (a
+  // glint's fringe, the blend of the two), not on one surface: the larger level.
+  const float member = static_cast<float>(options.two_surface_member_fraction);
+  auto level = [two_surfaces, member](const Column& col, int i, float a, float gb_a, float b, float gb_b) {
+    if (two_surfaces(a, gb_a, b, gb_b)) {
+      const float da = std::abs(col.gb[i] - gb_a), db = std::abs(col.gb[i] - gb_b);
+      const bool between = (col.gb[i] - gb_a) * (col.gb[i] - gb_b) < 0.0f;
+      if (!between || std::min(da, db) <= member * std::abs(gb_a - gb_b)) return da < db ? a : b;
+    }
     return std::max(a, b);
   };
   // The ridge height of profile pixel i (one side where the other leaves the profile).

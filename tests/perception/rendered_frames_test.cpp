@@ -694,6 +694,8 @@ TEST(RenderedFrames, NeighboursSidesOverTheBoardAreNotTheBlocksOwn) {
   PerceptionOptions with;
   with.log_occluder_prior = kLoadlessOccluderPrior;  // the clutter pallets' rate mends or breaks it (above)
   with.score_unassigned_with_prior = false;  // the lone block's neighbours scored with the prior mend it too
+  // and so does leaving unscored the face above its stripe, under a load's bottom edge
+  with.above_stripe_covered_fraction = 2.0;
   PerceptionOptions without = with;  // found or not within the whole window, as before
   without.deck_near_half_window_px = without.band_edge_half_window_px;
   without.deck_edge_rate_block = 0.05;
@@ -1242,6 +1244,84 @@ TEST(RenderedFrames, StripeUnderABackgroundStepCarriesItsSharedError) {
   EXPECT_LT(nees[4], 16.3 * 1.25 * 1.25);
 }
 
+// The field Validate() names, or "(accepted)".
+std::string FieldOf(const PerceptionOptions& o) {
+  try {
+    o.Validate();
+  } catch (const ValidationError& e) {
+    return e.field();
+  }
+  return std::string("(accepted)");
+}
+
+// 2.5 m frame 47 of `palletdock accuracy --scenario scenarios/clutter.json --frames 200
+// --scenes 200`: a load hangs in front of the left block with its bottom edge a pixel
+// above the stripe, and a glint on its face sits over the block's right bevel. The
+// glint's lower fringe (green + blue between the glint's and the load's) is a ridge
+// over the glint's level, higher than the bevel's dim stripe over the bevel's. Read as
+// on the boundary (two_surface_member_fraction) it is no ridge and the bevel's peaks are
+// found on the stripe; taken as the glint's surface (0.5, the nearer side whenever
+// between) they sit 10-12 px up, the bevel's samples are lost and the block's fitted
+// width is 0.075 m (true 0.097).
+TEST(RenderedFrames, GlintsFringeBetweenTwoSurfacesIsNoStripe) {
+  const ClutterFrame c(4701003, 100300047, {2.4981923738078331, 0.00020092708810092071, 0.0077906788004618041},
+                       {2.5019208629086109, -0.038725345614097156, 0.01961675863672158});
+  PerceptionOptions nearer;
+  nearer.peaks.two_surface_member_fraction = 0.5;
+  for (const bool on : {true, false}) {
+    PerceptionDetails d;
+    const Observation o = c.Read(on ? PerceptionOptions{} : nearer, &d);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    int on_bevel = 0, columns = 0;
+    for (const StripePeak& pk : d.peaks) {
+      const auto u = static_cast<std::size_t>(std::lround(pk.u_px));
+      if (u < 463 || u > 467) continue;  // the bevel's columns under the glint
+      const sim::ColumnTruth& col = c.frame.truth.columns[u];
+      ASSERT_EQ(col.label, sim::SurfaceLabel::kBevel);
+      ++columns;
+      on_bevel += std::abs(pk.v_px - col.row_px) < 1.5;
+    }
+    if (on)
+      EXPECT_EQ(on_bevel, 5) << columns;
+    else
+      EXPECT_LE(on_bevel, 1) << columns;
+  }
+}
+
+// The same frame: with the bevel's peaks the left block's segment is whole, yet its
+// stripe lies under the load's bottom edge (StripePeak::surface_edge -1) and above it
+// the load's face runs on with no edge, which a block's face (ending at the deck's top)
+// would show: scored, that is 2.5 nats for the block's being hidden and the segment a
+// load, and the left block is left out. What lies above a stripe under another
+// surface's end is that surface's (above_stripe_covered_fraction): unscored, all three
+// blocks are read. Either change alone leaves the block out here.
+TEST(RenderedFrames, FaceAboveAStripeUnderALoadIsTheLoadsNotTheSegments) {
+  const ClutterFrame c(4701003, 100300047, {2.4981923738078331, 0.00020092708810092071, 0.0077906788004618041},
+                       {2.5019208629086109, -0.038725345614097156, 0.01961675863672158});
+  PerceptionOptions scored;
+  scored.above_stripe_covered_fraction = 2.0;
+  ExpectOptionMendsClutterFrame(c, PerceptionOptions{}, scored, -1.0, /*every_block_in_view=*/true);
+  PerceptionOptions nearer;
+  nearer.peaks.two_surface_member_fraction = 0.5;
+  ExpectOptionMendsClutterFrame(c, PerceptionOptions{}, nearer, -1.0, /*every_block_in_view=*/true);
+  // 2.5 m frame 3: a worn left block (0.091 m wide) under a load's bottom edge, its
+  // bevels' peaks kept either way; the evidence above its stripe alone leaves it out.
+  const ClutterFrame worn(301003, 100300003, {2.4989719544956537, -0.0016620210631267175, 0.00017069894131718704},
+                          {2.4773253513945765, 0.020116965082562301, 0.002015350761400156});
+  ExpectOptionMendsClutterFrame(worn, PerceptionOptions{}, scored, -1.0, /*every_block_in_view=*/true);
+}
+
+TEST(RenderedFrames, CoveredAndMemberFractionsOutOfRangeAreNamed) {
+  PerceptionOptions o;
+  o.above_stripe_covered_fraction = 0.0;
+  EXPECT_EQ(FieldOf(o), "perception.above_stripe_covered_fraction");
+  o = {};
+  o.peaks.two_surface_member_fraction = 0.6;
+  EXPECT_EQ(FieldOf(o), "perception.peaks.two_surface_member_fraction");
+  o.peaks.two_surface_member_fraction = -0.1;
+  EXPECT_EQ(FieldOf(o), "perception.peaks.two_surface_member_fraction");
+}
+
 // The seed's noisy sensor (scenarios/paper.json: 2.6 px row noise, about 4 cm of range
 // per sample) at 1 m: the right block's front face and the inner side face the camera
 // sees stay one run, 0.139 m wide, since against that noise the bend's geometry alone
@@ -1374,30 +1454,22 @@ TEST(RenderedFrames, BadImagesGiveBadImageWithAMessage) {
 
 // The appearance evidence's options are checked and named.
 TEST(RenderedFrames, AppearanceOptionsOutOfRangeAreNamed) {
-  auto field_of = [](const PerceptionOptions& o) {
-    try {
-      o.Validate();
-    } catch (const ValidationError& e) {
-      return e.field();
-    }
-    return std::string("(accepted)");
-  };
   PerceptionOptions o;
-  EXPECT_EQ(field_of(o), "(accepted)");
+  EXPECT_EQ(FieldOf(o), "(accepted)");
   o.colour_outlier_rate = 0.0;
-  EXPECT_EQ(field_of(o), "perception.colour_outlier_rate");
+  EXPECT_EQ(FieldOf(o), "perception.colour_outlier_rate");
   o = {};
   o.reflectance_outlier_rate = 1.0;
-  EXPECT_EQ(field_of(o), "perception.reflectance_outlier_rate");
+  EXPECT_EQ(FieldOf(o), "perception.reflectance_outlier_rate");
   o = {};
   o.colour_sigma = -0.03;
-  EXPECT_EQ(field_of(o), "perception.colour_sigma");
+  EXPECT_EQ(FieldOf(o), "perception.colour_sigma");
   o = {};
   o.reflectance_clutter_sigma = std::numeric_limits<double>::quiet_NaN();
-  EXPECT_EQ(field_of(o), "perception.reflectance_clutter_sigma");
+  EXPECT_EQ(FieldOf(o), "perception.reflectance_clutter_sigma");
   o = {};
   o.colour_stripe_clearance_px = 0;
-  EXPECT_EQ(field_of(o), "perception.colour_stripe_clearance_px");
+  EXPECT_EQ(FieldOf(o), "perception.colour_stripe_clearance_px");
 }
 
 }  // namespace

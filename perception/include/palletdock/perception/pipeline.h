@@ -283,6 +283,11 @@ struct PerceptionOptions {
   double above_edge_rate_block{0.93};
   double above_edge_rate_load{0.08};
   double above_edge_rate_clutter{0.12};
+  /// A segment whose stripe lies under another surface's end (StripePeak::surface_edge
+  /// -1) in at least this fraction of its middle half's samples (> 1: never) sees that
+  /// surface above the stripe, a load hanging in front of it, not its own: the
+  /// evidence above the stripe says nothing of what the segment is and is not scored.
+  double above_stripe_covered_fraction{0.5};
   /// Appearance: the front blocks of one pallet are the same wood under the same laser,
   /// so the segments a hypothesis assigns to blocks should look alike, while a load or
   /// other clutter taken for a block need not. Per assigned segment, two features: the
@@ -405,6 +410,9 @@ struct PerceptionDetails {
   /// Per segment, the fraction of its middle half's samples on a surface that ends just
   /// below the stripe (StripePeak::surface_edge +1); NaN where not read.
   std::vector<double> surface_ends_below{};
+  /// Per segment, the fraction of its middle half's samples on a surface under another's
+  /// end just above the stripe (StripePeak::surface_edge -1); NaN where not read.
+  std::vector<double> surface_ends_above{};
   /// Per segment, the strongest horizontal edge of the face from above the stripe to
   /// just over the deck's top (PerceptionOptions::above_stripe_evidence); NaN where not read.
   std::vector<double> above_stripe_edge{};

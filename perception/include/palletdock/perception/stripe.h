@@ -182,6 +182,11 @@ struct PeakOptions {
   /// read as without it.
   double two_surface_min{20.0};
   double two_surface_filtered_min{10.0};
+  /// A pixel takes one side's level only when its green + blue is within this fraction
+  /// of the sides' difference from that side's, or outside the two (a stripe's
+  /// cross-talk); between them and farther from both it is on their boundary and takes
+  /// the larger level (0.5: the nearer side's whenever between).
+  double two_surface_member_fraction{0.25};
   /// The centre of gravity's split also needs: at least two_surface_neighbours of the
   /// column's four nearest columns (+-2, adjacent in the image) to see the same change
   /// (a surface boundary runs along the stripe, noise on the sides' few pixels does not;
