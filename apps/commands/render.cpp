@@ -51,7 +51,10 @@ nlohmann::json TruthJson(const sim::FrameTruth& t, std::uint64_t seed) {
                        {"range_m", c.range_m},
                        {"peak_dn", c.peak_dn},
                        {"occluded", c.occluded},
-                       {"drawn", c.drawn}});
+                       {"drawn", c.drawn},
+                       {"visible_rows_px", std::isfinite(c.visible_from_px)
+                                               ? json{c.visible_from_px, c.visible_to_px}
+                                               : json(nullptr)}});
   }
   json edges = json::array();
   for (const sim::BlockEdgeTruth& e : t.block_edges)

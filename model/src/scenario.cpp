@@ -255,6 +255,7 @@ Scenario ParseScenario(const std::string& text, const std::string& origin) {
     c.Number("read_noise_dn", &p.read_noise_dn);
     c.Number("ambient", &p.ambient);
     c.Number("red_in_scene", &p.red_in_scene);
+    c.Bool("occluders_cut_stripe", &p.occluders_cut_stripe);
   });
   r.Object("scene", [&](Reader& c) {
     SceneParams& p = s.scene;
@@ -391,6 +392,8 @@ std::string ScenarioToJson(const Scenario& s) {
         {"tolerance", {{"x_m", s.tolerance.x_m}, {"y_m", s.tolerance.y_m}, {"theta_deg", s.tolerance.theta_rad / kDeg}}}}},
       {"accepted_failure_probability", s.accepted_failure_probability},
       {"max_frames_per_stop", s.max_frames_per_stop}};
+  // Written only when set: the default frames keep the fingerprint they had before it.
+  if (rp.occluders_cut_stripe) j["render"]["occluders_cut_stripe"] = true;
   return j.dump(2);
 }
 

@@ -250,6 +250,42 @@ FrameTruth Renderer::Truth(const Pose2& X_VP) const {
                   cos_incidence * hit.laser_reflectance;
     col.occluded = scene_.Occluded(pinhole_P, {hit.p_P.x(), hit.p_P.y(), c.laser_height_m});
     col.drawn = !col.occluded && col.row_px >= 0.0 && col.row_px <= c.height_px - 1.0;
+    // The rows of the stripe's band where the lit face is seen: the face is vertical at
+    // the hit, so row r looks at height (r - row) / (dv/dh) on it; a nearer surface's
+    // edge crossing the band is found by bisection (one crossing a side).
+    const double reach = std::ceil(4.0 * render_.stripe_sigma_px) + 3.0;  // past the drawn band (Render)
+    if (!render_.occluders_cut_stripe) {
+      if (!col.occluded) col.visible_from_px = col.row_px - reach, col.visible_to_px = col.row_px + reach;
+      continue;
+    }
+    const auto up = range_camera_.ProjectAbovePlane(col.p_V, 1e-3);
+    if (!up || !(std::abs(up->y() - col.row_px) > 1e-9)) {
+      if (!col.occluded) col.visible_from_px = col.row_px - reach, col.visible_to_px = col.row_px + reach;
+      continue;
+    }
+    const double dv_dh = (up->y() - col.row_px) / 1e-3;
+    auto seen = [&](double row) {
+      const double h = (row - col.row_px) / dv_dh;
+      return !scene_.Occluded(pinhole_P, {hit.p_P.x(), hit.p_P.y(), c.laser_height_m + h});
+    };
+    auto boundary = [&](double a, double b) {  // seen(a) != seen(b)
+      const bool sa = seen(a);
+      for (int it = 0; it < 12; ++it) {
+        const double m = 0.5 * (a + b);
+        (seen(m) == sa ? a : b) = m;
+      }
+      return 0.5 * (a + b);
+    };
+    const double top = col.row_px - reach, bottom = col.row_px + reach;
+    const bool s_top = seen(top), s_bottom = seen(bottom), s_mid = !col.occluded;
+    if (s_mid) {
+      col.visible_from_px = s_top ? top : boundary(top, col.row_px);
+      col.visible_to_px = s_bottom ? bottom : boundary(col.row_px, bottom);
+    } else if (s_bottom) {
+      col.visible_from_px = boundary(col.row_px, bottom), col.visible_to_px = bottom;
+    } else if (s_top) {
+      col.visible_from_px = top, col.visible_to_px = boundary(top, col.row_px);
+    }
   }
   for (const TrueBlock& b : scene_.TrueBlocks()) {
     if (b.row != 0) continue;
@@ -381,13 +417,18 @@ RenderedFrame Renderer::Render(const Pose2& X_VP, std::uint64_t frame_seed) cons
   for (int u = 0; u < W; ++u) {
     band_start[static_cast<std::size_t>(u)] = static_cast<int>(band_pixels.size());
     const ColumnTruth& col = frame.truth.columns[static_cast<std::size_t>(u)];
-    if (col.label == SurfaceLabel::kNone || col.occluded || col.row_px < -K || col.row_px > H - 1 + K) continue;
+    if (col.label == SurfaceLabel::kNone || !std::isfinite(col.visible_from_px) || col.row_px < -K ||
+        col.row_px > H - 1 + K)
+      continue;
     const int r0 = static_cast<int>(std::floor(col.row_px)) - K;
     for (int k = 0; k < band; ++k) {
       const int row = r0 + k;
       if (row < 0 || row >= H) continue;
-      // Pixel-integrated Gaussian: the mean of the profile over [row - 1/2, row + 1/2].
-      const double profile = 0.5 * (std::erf((row + 0.5 - col.row_px) * inv) - std::erf((row - 0.5 - col.row_px) * inv)) * norm;
+      // Pixel-integrated Gaussian: the mean of the profile over [row - 1/2, row + 1/2],
+      // of its part on the seen face.
+      const double lo = std::max(row - 0.5, col.visible_from_px), hi = std::min(row + 0.5, col.visible_to_px);
+      if (!(hi > lo)) continue;
+      const double profile = 0.5 * (std::erf((hi - col.row_px) * inv) - std::erf((lo - col.row_px) * inv)) * norm;
       const double m = std::max(0.0, 1.0 + render_.speckle_contrast * speckle[static_cast<std::size_t>(u) * band + k]);
       band_pixels.push_back({row, static_cast<float>(frame.image.at<cv::Vec3b>(row, u)[2]),
                              static_cast<float>(col.peak_dn * profile * m)});

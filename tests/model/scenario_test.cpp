@@ -41,6 +41,12 @@ TEST(Scenario, RoundTripsThroughJson) {
   EXPECT_DOUBLE_EQ(b.camera.focal_px, 1500.0);
   EXPECT_DOUBLE_EQ(b.vehicle.min_step_m, 0.25);
   EXPECT_EQ(ScenarioToJson(a), ScenarioToJson(b));
+  // The stripe cut by occluders is written only when set (the default frames' text, and
+  // so their studies' fingerprint, is as before it existed), and read back.
+  EXPECT_EQ(ScenarioToJson(a).find("occluders_cut_stripe"), std::string::npos);
+  Scenario cut = ParseScenario(R"({"render": {"occluders_cut_stripe": true}})", "inline");
+  EXPECT_TRUE(cut.render.occluders_cut_stripe);
+  EXPECT_TRUE(ParseScenario(ScenarioToJson(cut), "dump").render.occluders_cut_stripe);
 }
 
 TEST(Scenario, UnknownFieldIsAnError) {

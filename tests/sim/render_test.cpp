@@ -4,7 +4,9 @@
 
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <numbers>
+#include <string>
 
 #include "palletdock/model/camera.h"
 #include "palletdock/model/scenario.h"
@@ -61,6 +63,56 @@ TEST(Renderer, NoiseFreeStripeCentreMatchesProjectionOfTheTrueHit) {
   }
   EXPECT_GT(checked, 600);
   EXPECT_LT(dim, checked / 4);  // only far, grazing faces are that dim
+}
+
+// 2.5 m frame 194 of `palletdock accuracy --scenario scenarios/clutter.json --frames 200
+// --scenes 200`: a load hangs in front of the middle block with its bottom edge across
+// the block's stripe. With occluders_cut_stripe the rows that look at the load carry no
+// laser light and the lit rows' centroid lies below the true centre by most of a pixel;
+// without it (the default) the whole profile is drawn about the centre.
+TEST(Renderer, NearerSurfaceCutsTheStripeWhereItHidesTheFace) {
+  Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
+  s.sensor_noise.calibration_error = false;
+  s.render.read_noise_dn = 0.0;
+  s.render.speckle_contrast = 0.0;
+  s.render.ambient = 0.0;  // the red channel is the stripe alone
+  s.scene.glints = 0;
+  const Scene scene(s, 19401003);
+  const Pose2 X_VP{2.5007549280518755, 0.00061398714382133882, 0.0043150789226887032};
+  const int K = static_cast<int>(std::ceil(4.0 * s.render.stripe_sigma_px)) + 1;
+  auto centroid = [&](const RenderedFrame& f, int u) {
+    const ColumnTruth& c = f.truth.columns[static_cast<std::size_t>(u)];
+    double sw = 0.0, swr = 0.0;
+    for (int r = static_cast<int>(std::floor(c.row_px)) - K; r <= static_cast<int>(std::floor(c.row_px)) + K; ++r) {
+      const double v = f.image.at<cv::Vec3b>(r, u)[2];
+      sw += v, swr += v * r;
+    }
+    return sw > 0.0 ? swr / sw : std::numeric_limits<double>::quiet_NaN();
+  };
+  RenderParams cut = s.render;
+  cut.occluders_cut_stripe = true;
+  const TrueCamera camera = DrawTrueCamera(s.camera, s.sensor_noise, 19401003);
+  const RenderedFrame whole = Renderer(scene, camera, s.render).Render(X_VP, 100300194);
+  const RenderedFrame part = Renderer(scene, camera, cut).Render(X_VP, 100300194);
+  int cut_columns = 0;
+  for (int u = 615; u <= 670; ++u) {  // the middle block's flat face
+    const ColumnTruth& w = whole.truth.columns[static_cast<std::size_t>(u)];
+    const ColumnTruth& p = part.truth.columns[static_cast<std::size_t>(u)];
+    ASSERT_EQ(p.label, SurfaceLabel::kBlockFace) << u;
+    ASSERT_TRUE(w.drawn && p.drawn) << u;
+    EXPECT_NEAR(centroid(whole, u), w.row_px, 0.05) << u;
+    ASSERT_TRUE(std::isfinite(p.visible_from_px)) << u;
+    if (!(p.visible_from_px > p.row_px - K)) continue;
+    ++cut_columns;
+    // The load's edge lies within half a pixel of the centre here: no light above it,
+    // the centroid of what is left 0.5-1.2 px low.
+    EXPECT_NEAR(p.visible_from_px, p.row_px, 0.5) << u;
+    for (int r = static_cast<int>(std::floor(p.row_px)) - K; r + 0.5 <= p.visible_from_px; ++r)
+      EXPECT_EQ(part.image.at<cv::Vec3b>(r, u)[2], 0) << u << " row " << r;
+    EXPECT_GT(centroid(part, u) - p.row_px, 0.5) << u;
+    EXPECT_LT(centroid(part, u) - p.row_px, 1.2) << u;
+  }
+  EXPECT_GT(cut_columns, 40);
 }
 
 TEST(Renderer, AmbientImageShowsFacesBevelsAndDarkPockets) {

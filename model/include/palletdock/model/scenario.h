@@ -49,6 +49,13 @@ struct RenderParams {
   double read_noise_dn{1.5};          ///< sensor read noise std, every channel
   double ambient{0.35};               ///< ambient light level for the scene (0..1)
   double red_in_scene{0.25};          ///< red content of the scene's colours (0..1)
+  /// true: the stripe's rows where a nearer surface hides the lit face (a load's bottom
+  /// edge across the stripe) get no laser light, the visible part integrated to the
+  /// boundary, and a stripe whose centre is hidden shows its visible part; false (the
+  /// default, the frames every figure was measured on): the whole profile is drawn
+  /// wherever its centre is seen, and none where it is not. Perception does not yet
+  /// read a cut stripe's centre without bias (docs/sim-render.md).
+  bool occluders_cut_stripe{false};
   void Validate(const std::string& name = "render") const;
 };
 

@@ -23,6 +23,7 @@
 #include <Eigen/Core>
 #include <cstdint>
 #include <opencv2/core.hpp>
+#include <limits>
 #include <vector>
 
 #include "palletdock/model/camera.h"
@@ -58,6 +59,11 @@ struct ColumnTruth {
   double peak_dn{0.0};           ///< noise-free stripe peak A before speckle (red channel DN)
   bool occluded{false};          ///< the camera's line of sight to the hit is blocked (deck, load)
   bool drawn{false};             ///< visible and the stripe centre lies inside the image
+  /// The rows of the stripe's band over which the camera sees the lit face
+  /// (RenderParams::occluders_cut_stripe): [visible_from_px, visible_to_px], the centre's
+  /// side where a nearer surface's edge crosses the band; NaN when none is seen.
+  double visible_from_px{std::numeric_limits<double>::quiet_NaN()};
+  double visible_to_px{std::numeric_limits<double>::quiet_NaN()};
 };
 
 /// The outer edges of one true front block (where its face plane meets its sides).
