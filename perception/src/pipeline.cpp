@@ -154,6 +154,7 @@ void PerceptionOptions::Validate(const std::string& name) const {
   for (const auto& [field, near, far] :
        {std::tuple{"deck_far_edge_rate_block", deck_edge_rate_block, deck_far_edge_rate_block},
         std::tuple{"deck_far_edge_rate_load", deck_edge_rate_load, deck_far_edge_rate_load},
+        std::tuple{"deck_far_edge_rate_block_covered", deck_edge_rate_block_covered, deck_far_edge_rate_block_covered},
         std::tuple{"deck_far_edge_rate_clutter", deck_edge_rate_clutter, deck_far_edge_rate_clutter}})
     if (!(far > 0.0 && near + far < 1.0))
       throw ValidationError(name + "." + field, "must be in (0, 1 - the near rate " + FormatNumber(near) + ") (" +
@@ -161,6 +162,8 @@ void PerceptionOptions::Validate(const std::string& name) const {
   for (const auto& [field, rate] : {std::pair{"deck_edge_rate_block", deck_edge_rate_block},
                                     std::pair{"deck_edge_rate_load", deck_edge_rate_load},
                                     std::pair{"deck_edge_rate_clutter", deck_edge_rate_clutter},
+                                    std::pair{"deck_edge_rate_block_covered", deck_edge_rate_block_covered},
+                                    std::pair{"deck_edge_rate_load_covered", deck_edge_rate_load_covered},
                                     std::pair{"floor_edge_rate_block", floor_edge_rate_block},
                                     std::pair{"floor_edge_rate_load", floor_edge_rate_load},
                                     std::pair{"floor_edge_rate_clutter", floor_edge_rate_clutter},
@@ -172,6 +175,10 @@ void PerceptionOptions::Validate(const std::string& name) const {
                                     std::pair{"above_edge_rate_clutter", above_edge_rate_clutter}})
     if (!(rate > 0.0 && rate < 1.0))
       throw ValidationError(name + "." + field, "must be in (0, 1) (" + std::to_string(rate) + ")");
+  if (!(deck_edge_rate_load_covered + deck_far_edge_rate_load < 1.0))
+    throw ValidationError(name + ".deck_edge_rate_load_covered",
+                          "must be below 1 - deck_far_edge_rate_load " + FormatNumber(deck_far_edge_rate_load) + " (" +
+                              FormatNumber(deck_edge_rate_load_covered) + ")");
   if (min_points < 3) throw ValidationError(name + ".min_points", "must be >= 3 (" + std::to_string(min_points) + ")");
   positive("bend_chi2", bend_chi2);
   positive("bend_min_rad", bend_min_rad);
@@ -694,6 +701,11 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   const EdgeRates deck_load{options_.deck_edge_rate_load, deck_near < options_.band_edge_half_window_px
                                                               ? options_.deck_far_edge_rate_load
                                                               : 0.0};
+  const EdgeRates deck_block_covered{options_.deck_edge_rate_block_covered,
+                                     deck_near < options_.band_edge_half_window_px
+                                         ? options_.deck_far_edge_rate_block_covered
+                                         : 0.0};
+  const EdgeRates deck_load_covered{options_.deck_edge_rate_load_covered, deck_load.far};
   const EdgeRates deck_clutter{options_.deck_edge_rate_clutter, deck_near < options_.band_edge_half_window_px
                                                                     ? options_.deck_far_edge_rate_clutter
                                                                     : 0.0};
@@ -715,8 +727,18 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     }
     return false;
   };
-  // Not read at segment k's sides where something hangs over the board above it.
-  auto deck_evidence = [&](int k, int end, const Eigen::Vector2d& p_V, double u, const EdgeRates& rate) {
+  // Whether the rows just above segment k's stripe are another surface's, which ends
+  // there (PerceptionOptions::above_stripe_covered_fraction; filled below).
+  auto covered_above = [&](int k) {
+    const double c = det.surface_ends_above[static_cast<std::size_t>(k)];
+    return std::isfinite(c) && c >= options_.above_stripe_covered_fraction;
+  };
+  // Not read at segment k's sides where something hangs over the board above it; read
+  // with the covered rates where it hangs just above the stripe.
+  auto deck_evidence = [&](int k, int end, const Eigen::Vector2d& p_V, double u, bool as_block) {
+    const bool covered = covered_above(k);
+    const EdgeRates& rate = as_block ? (covered ? deck_block_covered : deck_block)
+                                     : (covered ? deck_load_covered : deck_load);
     const double cover = det.board_cover_edge[static_cast<std::size_t>(k)];
     if (!options_.deck_band_evidence || (std::isfinite(cover) && cover >= options_.above_stripe_edge_min)) return 0.0;
     return band_evidence(p_V, u, board_lo, board_hi, rate, deck_clutter, deck_near,
@@ -728,8 +750,26 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
                                options_.band_edge_half_window_px)
                : 0.0;
   };
-  // Per candidate segment, its appearance (PerceptionOptions::appearance_evidence).
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  // Per candidate segment, the fraction of its middle half's samples on a surface that
+  // ends just below the stripe (PerceptionOptions::below_stripe_window_fraction), and
+  // the fraction under another surface's end just above it (above_stripe_covered_fraction).
+  det.below_stripe_edge.assign(det.segments.size(), kNaN);
+  det.surface_ends_below.assign(det.segments.size(), kNaN);
+  det.surface_ends_above.assign(det.segments.size(), kNaN);
+  for (int k : cand) {
+    const Segment& sk = det.segments[k];
+    const int trim = sk.Samples() >= 8 ? sk.Samples() / 4 : 0;
+    int below = 0, above = 0, n = 0;
+    for (int i = sk.first + trim; i <= sk.last - trim; ++i, ++n) {
+      below += det.peaks[static_cast<std::size_t>(i)].surface_edge > 0;
+      above += det.peaks[static_cast<std::size_t>(i)].surface_edge < 0;
+    }
+    if (n == 0) continue;
+    if (options_.below_stripe_evidence) det.surface_ends_below[static_cast<std::size_t>(k)] = static_cast<double>(below) / n;
+    det.surface_ends_above[static_cast<std::size_t>(k)] = static_cast<double>(above) / n;
+  }
+  // Per candidate segment, its appearance (PerceptionOptions::appearance_evidence).
   struct Appearance {
     double reflectance{kNaN}, reflectance_sigma{kNaN};  // log(ridge height x range)
     double log_bg{kNaN}, log_rg{kNaN};                  // the face's ambient colour
@@ -747,6 +787,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     const int gap = options_.peaks.ridge_gap_px;
     for (int k : cand) {
       const Segment& sk = det.segments[k];
+      // the rows above the stripe are the covering surface's
+      const bool covered = options_.covered_appearance_below && covered_above(k);
       std::vector<double> refl, bg, rg;
       for (int i = sk.first; i <= sk.last; ++i) {
         const StripePeak& pk = det.peaks[static_cast<std::size_t>(i)];
@@ -756,11 +798,11 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         if (u < 0 || u >= bgr.cols || v - gap < 0 || v + gap >= bgr.rows) continue;
         const double f = red(u, v);
         if (!pk.saturated && f < 250.0) {
-          const double ridge = f - std::max(red(u, v - gap), red(u, v + gap));
+          const double ridge = f - (covered ? red(u, v + gap) : std::max(red(u, v - gap), red(u, v + gap)));
           if (ridge > 1.0) refl.push_back(std::log(ridge * (q - unit_V).norm()));
         }
         const auto top = camera_.ProjectAbovePlane(q, face_top);
-        if (!top) continue;
+        if (!top || covered) continue;
         for (int row = std::max(0, static_cast<int>(std::lround(top->y()))); row <= v - stripe_clear_px; ++row) {
           const auto* px = bgr.ptr<std::uint8_t>(row) + 3 * u;
           if (px[1] < 8) continue;
@@ -783,24 +825,6 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         a.log_rg = median(&rg);
       }
     }
-  }
-  // Per candidate segment, the fraction of its middle half's samples on a surface that
-  // ends just below the stripe (PerceptionOptions::below_stripe_window_fraction), and
-  // the fraction under another surface's end just above it (above_stripe_covered_fraction).
-  det.below_stripe_edge.assign(det.segments.size(), kNaN);
-  det.surface_ends_below.assign(det.segments.size(), kNaN);
-  det.surface_ends_above.assign(det.segments.size(), kNaN);
-  for (int k : cand) {
-    const Segment& sk = det.segments[k];
-    const int trim = sk.Samples() >= 8 ? sk.Samples() / 4 : 0;
-    int below = 0, above = 0, n = 0;
-    for (int i = sk.first + trim; i <= sk.last - trim; ++i, ++n) {
-      below += det.peaks[static_cast<std::size_t>(i)].surface_edge > 0;
-      above += det.peaks[static_cast<std::size_t>(i)].surface_edge < 0;
-    }
-    if (n == 0) continue;
-    if (options_.below_stripe_evidence) det.surface_ends_below[static_cast<std::size_t>(k)] = static_cast<double>(below) / n;
-    det.surface_ends_above[static_cast<std::size_t>(k)] = static_cast<double>(above) / n;
   }
   // Per candidate segment, the strongest horizontal edge of the face in a band of rows
   // above or below its stripe, in G + B (the below- and above-stripe evidence).
@@ -888,7 +912,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     int end = 0;
     for (const auto& [i, u] : {std::pair{sk.first, sk.u_left_px}, std::pair{sk.last, sk.u_right_px}}) {
       load_floor_evidence[k][end++] = floor_evidence(det.points_V[i], u, options_.floor_edge_rate_load);
-      load_band_evidence[k] += deck_evidence(k, end - 1, det.points_V[i], u, deck_load) +
+      load_band_evidence[k] += deck_evidence(k, end - 1, det.points_V[i], u, false) +
                                load_floor_evidence[k][end - 1];
     }
   }
@@ -931,8 +955,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   auto above_evidence = [&](int k, double rate) {
     const double s = det.above_stripe_edge[static_cast<std::size_t>(k)];
     if (!std::isfinite(s)) return 0.0;
-    const double covered = det.surface_ends_above[static_cast<std::size_t>(k)];
-    if (std::isfinite(covered) && covered >= options_.above_stripe_covered_fraction) return 0.0;
+    if (covered_above(k)) return 0.0;
     const double rc = options_.above_edge_rate_clutter;
     return s >= options_.above_stripe_edge_min ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
   };
@@ -1187,7 +1210,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
         const bool left = std::abs(sj.u_left_px - at->x()) < std::abs(sj.u_right_px - at->x());
         const double u_end = left ? sj.u_left_px : sj.u_right_px;
         if (std::abs(y) <= 0.5 * pallet_.width_m - 0.01)
-          t.deck += deck_evidence(c.hypothesis.segment_of_block[j], left ? 0 : 1, p_V, u_end, deck_block);
+          t.deck += deck_evidence(c.hypothesis.segment_of_block[j], left ? 0 : 1, p_V, u_end, true);
         t.floor += floor_evidence(p_V, u_end, options_.floor_edge_rate_block);
       }
       t.below += below_evidence(c.hypothesis.segment_of_block[j], options_.below_edge_rate_block);

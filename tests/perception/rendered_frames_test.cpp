@@ -1311,6 +1311,37 @@ TEST(RenderedFrames, FaceAboveAStripeUnderALoadIsTheLoadsNotTheSegments) {
   ExpectOptionMendsClutterFrame(worn, PerceptionOptions{}, scored, -1.0, /*every_block_in_view=*/true);
 }
 
+// Frames of `palletdock accuracy --scenario scenarios/clutter.json --frames 200
+// --scenes 200` with a block in view whose stripe lies under a load's bottom edge
+// (above_stripe_covered_fraction). The load, not the block's face, fills the rows above
+// that stripe and hangs over the deck's board at the block's sides: the face's colour
+// read there is the load's, the ridge's row above the peak is on the load, and the board
+// shows the load's sides wherever they fall (an edge at a covered block's inner side in
+// 0.25 of 307 sides, against 0.013 of 6177 uncovered ones; docs/perception.md). Read as
+// any segment's, the block is left out, hidden behind the load.
+TEST(RenderedFrames, ColourAndBoardOverACoveredStripeAreTheLoads) {
+  PerceptionOptions uncovered_board;
+  uncovered_board.deck_edge_rate_block_covered = uncovered_board.deck_edge_rate_block;
+  uncovered_board.deck_far_edge_rate_block_covered = uncovered_board.deck_far_edge_rate_block;
+  uncovered_board.deck_edge_rate_load_covered = uncovered_board.deck_edge_rate_load;
+  PerceptionOptions uncovered_appearance;
+  uncovered_appearance.covered_appearance_below = false;
+  // 2.5 m frame 98: the middle block under a load; either change alone leaves it out.
+  const ClutterFrame middle(9801003, 100300098, {2.4984468608641492, 0.00072525597855685811, -0.0012266211216466368},
+                            {2.4531897341742517, -0.023229603342130957, 0.050048733361395432});
+  ExpectOptionMendsClutterFrame(middle, PerceptionOptions{}, uncovered_board, -1.0, /*every_block_in_view=*/true);
+  ExpectOptionMendsClutterFrame(middle, PerceptionOptions{}, uncovered_appearance, -1.0,
+                                /*every_block_in_view=*/true);
+  // 3.5 m frame 139: the board alone; 4 m frame 161: the appearance alone (the right
+  // block under the load).
+  const ClutterFrame board(13901005, 100500139, {3.4986022822929121, 0.00054360179607656827, -0.0029745512735089227},
+                           {3.4982517304089775, 0.03413753090307229, -0.078278050971618884});
+  ExpectOptionMendsClutterFrame(board, PerceptionOptions{}, uncovered_board, -1.0, /*every_block_in_view=*/true);
+  const ClutterFrame far(16101006, 100600161, {4.0024627607974477, -0.001492708465627544, 0.0081670408350736738},
+                         {4.0367518386663832, -0.024941852625045023, 0.035523081551356361});
+  ExpectOptionMendsClutterFrame(far, PerceptionOptions{}, uncovered_appearance, -1.0, /*every_block_in_view=*/true);
+}
+
 TEST(RenderedFrames, CoveredAndMemberFractionsOutOfRangeAreNamed) {
   PerceptionOptions o;
   o.above_stripe_covered_fraction = 0.0;
@@ -1320,6 +1351,15 @@ TEST(RenderedFrames, CoveredAndMemberFractionsOutOfRangeAreNamed) {
   EXPECT_EQ(FieldOf(o), "perception.peaks.two_surface_member_fraction");
   o.peaks.two_surface_member_fraction = -0.1;
   EXPECT_EQ(FieldOf(o), "perception.peaks.two_surface_member_fraction");
+  o = {};
+  o.deck_edge_rate_block_covered = -0.1;
+  EXPECT_EQ(FieldOf(o), "perception.deck_edge_rate_block_covered");
+  o = {};
+  o.deck_far_edge_rate_block_covered = 0.8;  // with the near rate 0.25, over 1
+  EXPECT_EQ(FieldOf(o), "perception.deck_far_edge_rate_block_covered");
+  o = {};
+  o.deck_edge_rate_load_covered = 0.0;
+  EXPECT_EQ(FieldOf(o), "perception.deck_edge_rate_load_covered");
 }
 
 // The seed's noisy sensor (scenarios/paper.json: 2.6 px row noise, about 4 cm of range

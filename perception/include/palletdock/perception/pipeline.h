@@ -200,6 +200,13 @@ struct PerceptionOptions {
   double deck_far_edge_rate_block{0.04};
   double deck_far_edge_rate_load{0.015};
   double deck_far_edge_rate_clutter{0.03};
+  /// The rates of a segment whose stripe another surface covers just above
+  /// (above_stripe_covered_fraction): that surface, not the segment's, hangs over the
+  /// board, and its sides may lie anywhere (measured, docs/perception.md). The far rate
+  /// of a covered load is deck_far_edge_rate_load.
+  double deck_edge_rate_block_covered{0.25};
+  double deck_far_edge_rate_block_covered{0.07};
+  double deck_edge_rate_load_covered{0.5};
   /// An edge beyond the near window is read as the side's own where the segment's
   /// surface runs on past its end (the stripe within range_jump_m of its depth in one of
   /// the next two columns): the segment was split there, not ended at a side.
@@ -286,8 +293,14 @@ struct PerceptionOptions {
   /// A segment whose stripe lies under another surface's end (StripePeak::surface_edge
   /// -1) in at least this fraction of its middle half's samples (> 1: never) sees that
   /// surface above the stripe, a load hanging in front of it, not its own: the
-  /// evidence above the stripe says nothing of what the segment is and is not scored.
+  /// evidence above the stripe says nothing of what the segment is and is not scored,
+  /// and the deck's board at its sides is read with the covered rates
+  /// (deck_edge_rate_*_covered).
   double above_stripe_covered_fraction{0.5};
+  /// Such a segment's appearance: its face's colour, read above the stripe, is not
+  /// read, and its reflectance's ridge is taken against the row below the peak alone
+  /// (false: as any segment's).
+  bool covered_appearance_below{true};
   /// Appearance: the front blocks of one pallet are the same wood under the same laser,
   /// so the segments a hypothesis assigns to blocks should look alike, while a load or
   /// other clutter taken for a block need not. Per assigned segment, two features: the
