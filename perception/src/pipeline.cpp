@@ -1181,9 +1181,12 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       if (e.sigma_px > 0.0) continue;  // stripe ends: the segments' widths already score them
       const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, &c.fit, e.kind);
       double sigma = edge_assoc_sigma, window = 2.0 * edge_gate;
-      if (e.kind == EdgeKind::kEitherEnd) {  // plus half the bevel's two ends' distance
-        const double half = 0.5 * std::abs(edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kBevelOuter) -
-                                           edge_u_pred(c.fit.X_VP, e, &c.fit, EdgeKind::kFlatEnd));
+      if (e.kind == EdgeKind::kEitherEnd) {
+        // plus half the nominal bevel's two ends' distance, as the fit weighs it (a bevel
+        // fitted to nothing would otherwise score the edge it was fitted with as an
+        // outlier by hundreds of nats)
+        const double half = 0.5 * std::abs(edge_u_pred(c.fit.X_VP, e, nullptr, EdgeKind::kBevelOuter) -
+                                           edge_u_pred(c.fit.X_VP, e, nullptr, EdgeKind::kFlatEnd));
         sigma = std::hypot(sigma, half);
         window += 2.0 * half;  // it was searched for about both ends
       }

@@ -393,8 +393,8 @@ struct ClutterFrame {
   // A frame of a consistency trial (the scene's and the camera's seeds drawn apart) with
   // the belief's region of interest as the prior.
   ClutterFrame(std::uint64_t scene_seed, std::uint64_t camera_seed, std::uint64_t render_seed, const Pose2& truth,
-               const Gaussian3& roi_prior)
-      : scenario(Load("clutter")),
+               const Gaussian3& roi_prior, bool calibration_error = false)
+      : scenario(Load("clutter", calibration_error)),
         scene(scenario, scene_seed),
         renderer(scene, sim::DrawTrueCamera(scenario.camera, scenario.sensor_noise, camera_seed), scenario.render),
         frame(renderer.Render(truth, render_seed)),
@@ -403,9 +403,9 @@ struct ClutterFrame {
   Observation Read(const PerceptionOptions& o, PerceptionDetails* d) const {
     return Perception(scenario.camera, scenario.pallet, scenario.sensor_noise, o).Process(frame.image, prior, d);
   }
-  static Scenario Load(const std::string& name) {
+  static Scenario Load(const std::string& name, bool calibration_error = false) {
     Scenario s = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/" + name + ".json");
-    s.sensor_noise.calibration_error = false;
+    s.sensor_noise.calibration_error = s.sensor_noise.calibration_error && calibration_error;
     return s;
   }
   Scenario scenario;
@@ -1176,6 +1176,40 @@ TEST(RenderedFrames, ImageEdgePastAClearStripeEndIsNotTheBlocks) {
       EXPECT_GT(std::abs(dy), 0.005);
     }
   }
+}
+
+// Stop 4 (1.59 m), frame 1 of clutter consistency trial 166 (seed 167; its seeds, region
+// of interest and calibration error as the trial had them at stop 31): a load hangs 4 mm
+// in front of the middle block's face, which only its bevels show. Read without the
+// middle block (the true reading), the fit takes the left block's right bevel to
+// nothing, and the image edge read on that side as either end of the bevel was scored
+// against the two ends of that fitted bevel, which coincide: 9 px off at a std of
+// 0.3 px, -201 nats of edges, and the reading 205 nats below the best. The fit weighs
+// such an edge with half the nominal bevel's span; scored so too, the true reading is
+// within a few nats of the load read as the middle block (4.7 here; the trial's history
+// went the load's way from this frame and ended with it on top).
+TEST(RenderedFrames, EitherEndEdgeIsScoredWithTheSpreadTheFitGaveIt) {
+  Gaussian3 roi;
+  roi.mean = Eigen::Vector3d(1.5930673056476443, 0.001344992507169532, 0.00036308450802616406);
+  roi.covariance << 6.1943659964970621e-06, -1.154211569512761e-06, -2.0497840466971341e-07, -1.154211569512761e-06,
+      1.8909502465546557e-06, 9.8370116662198306e-07, -2.0497840466971341e-07, 9.8370116662198306e-07,
+      6.2737905132638005e-07;
+  const ClutterFrame c(12834851533802764123ULL, 9347611585404709262ULL, 3469686456679121643ULL,
+                       {1.5913504302645856, -0.0018998977293898794, -0.0016414882474761298}, roi,
+                       /*calibration_error=*/true);
+  PerceptionDetails d;
+  const Observation o = c.Read(PerceptionOptions{}, &d);
+  ASSERT_TRUE(o.HasPose()) << o.message;
+  ASSERT_EQ(d.terms.size(), o.hypotheses.size());
+  int found = 0;
+  for (std::size_t i = 0; i < o.hypotheses.size(); ++i) {
+    const PoseHypothesis& h = o.hypotheses[i];
+    if (!mission::TrueAssociation(h, d, c.frame.truth)) continue;
+    ++found;
+    EXPECT_GT(d.terms[i].edges, -20.0) << h.label;
+    EXPECT_GT(h.log_likelihood, o.hypotheses.front().log_likelihood - 10.0) << h.label;
+  }
+  EXPECT_EQ(found, 1);
 }
 
 // Frame 12 at 1.5 m (`--frames 40 --scenes 40`): the left block's stripe has no peak in
