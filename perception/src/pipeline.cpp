@@ -1182,11 +1182,10 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       const double r = e.u_px - edge_u_pred(c.fit.X_VP, e, &c.fit, e.kind);
       double sigma = edge_assoc_sigma, window = 2.0 * edge_gate;
       if (e.kind == EdgeKind::kEitherEnd) {
-        // plus half the nominal bevel's two ends' distance, as the fit weighs it (a bevel
-        // fitted to nothing would otherwise score the edge it was fitted with as an
-        // outlier by hundreds of nats)
-        const double half = 0.5 * std::abs(edge_u_pred(c.fit.X_VP, e, nullptr, EdgeKind::kBevelOuter) -
-                                           edge_u_pred(c.fit.X_VP, e, nullptr, EdgeKind::kFlatEnd));
+        // plus half the bevel's two ends' distance (either_end_nominal_spread)
+        const FrontFitResult* sizes = options_.either_end_nominal_spread ? nullptr : &c.fit;
+        const double half = 0.5 * std::abs(edge_u_pred(c.fit.X_VP, e, sizes, EdgeKind::kBevelOuter) -
+                                           edge_u_pred(c.fit.X_VP, e, sizes, EdgeKind::kFlatEnd));
         sigma = std::hypot(sigma, half);
         window += 2.0 * half;  // it was searched for about both ends
       }

@@ -620,6 +620,7 @@ TEST(RenderedFrames, LoadsBottomEdgeBelowTheStripeTellsItFromABlock) {
   with.deck_edge_rate_block = 0.05;
   with.deck_edge_rate_clutter = 0.75;
   with.width_wear_sigma_m = 0.0;  // and so does the wear in the width's sigma
+  with.either_end_nominal_spread = false;  // and so does the either-end edge's spread
   PerceptionOptions without = with;
   without.below_stripe_evidence = false;
   ExpectOptionMendsClutterFrame(197, {1.7693777220702138, 0.11985568159808177, 8.2557870648042737 * kDeg}, with,
@@ -1339,10 +1340,15 @@ TEST(RenderedFrames, FaceAboveAStripeUnderALoadIsTheLoadsNotTheSegments) {
   nearer.peaks.two_surface_member_fraction = 0.5;
   ExpectOptionMendsClutterFrame(c, PerceptionOptions{}, nearer, -1.0, /*every_block_in_view=*/true);
   // 2.5 m frame 3: a worn left block (0.091 m wide) under a load's bottom edge, its
-  // bevels' peaks kept either way; the evidence above its stripe alone leaves it out.
+  // bevels' peaks kept either way; the evidence above its stripe alone leaves it out
+  // (with the either-end edge's spread of the fitted bevel: the nominal's mends it too).
   const ClutterFrame worn(301003, 100300003, {2.4989719544956537, -0.0016620210631267175, 0.00017069894131718704},
                           {2.4773253513945765, 0.020116965082562301, 0.002015350761400156});
-  ExpectOptionMendsClutterFrame(worn, PerceptionOptions{}, scored, -1.0, /*every_block_in_view=*/true);
+  PerceptionOptions fitted_spread;
+  fitted_spread.either_end_nominal_spread = false;
+  PerceptionOptions fitted_spread_scored = fitted_spread;
+  fitted_spread_scored.above_stripe_covered_fraction = 2.0;
+  ExpectOptionMendsClutterFrame(worn, fitted_spread, fitted_spread_scored, -1.0, /*every_block_in_view=*/true);
 }
 
 // Frames of `palletdock accuracy --scenario scenarios/clutter.json --frames 200

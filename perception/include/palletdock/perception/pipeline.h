@@ -159,6 +159,11 @@ struct PerceptionOptions {
   /// A block side with one image edge: fit it as either end of the bevel
   /// (EdgeKind::kEitherEnd) instead of choosing one reading per hypothesis.
   bool either_end_for_single_edges{true};
+  /// Such an edge is scored at its residual with half the span between the nominal
+  /// bevel's two ends in quadrature, as the fit weighs it (false: the fitted bevel's
+  /// span, which a bevel fitted to nothing makes zero, scoring the edge it was fitted
+  /// with as an outlier by up to hundreds of nats).
+  bool either_end_nominal_spread{true};
   /// Fit each assigned block's stripe ends (where the laser leaves its chamfers, the
   /// bevels' outer ends) as features of std stripe_end_sigma_px.
   bool stripe_end_features{true};
