@@ -1184,8 +1184,8 @@ TEST(RenderedFrames, ImageEdgePastAClearStripeEndIsNotTheBlocks) {
 // in front of the middle block's face, which only its bevels show. Read without the
 // middle block (the true reading), the fit takes the left block's right bevel to
 // nothing, and the image edge read on that side as either end of the bevel was scored
-// against the two ends of that fitted bevel, which coincide: 9 px off at a std of
-// 0.3 px, -201 nats of edges, and the reading 205 nats below the best. The fit weighs
+// against the two ends of that fitted bevel, which coincide: about 10 px off at a std
+// of 0.52 px, -201 nats of edges, and the reading 205 nats below the best. The fit weighs
 // such an edge with half the nominal bevel's span; scored so too, the true reading is
 // within a few nats of the load read as the middle block (4.7 here; the trial's history
 // went the load's way from this frame and ended with it on top).
