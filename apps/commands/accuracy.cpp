@@ -12,6 +12,9 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <random>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "command_registry.h"
 #include "palletdock/mission/rendered_source.h"
@@ -46,6 +49,52 @@ double LogSlope(const std::vector<double>& x, const std::vector<double>& y) {
 
 nlohmann::json Xyt(const Eigen::Vector3d& v) { return {{"x_m", v(0)}, {"y_m", v(1)}, {"theta_rad", v(2)}}; }
 
+// The misassociated frames of one range by cause (mission::ClassifyMisassociation).
+struct CauseCounts {
+  int none_first{0}, pose_with_no_block{0};
+  int segment_of_load{0}, segment_of_other_block{0}, segment_of_other{0};
+  int left_out_one_segment{0}, left_out_split{0}, left_out_merged{0}, left_out_no_samples{0};
+  int true_offered{0}, total{0};
+
+  void Add(const mission::Misassociation& m) {
+    using K = mission::Misassociation::Kind;
+    using S = mission::Misassociation::Segmentation;
+    ++total;
+    true_offered += m.true_offered;
+    switch (m.kind) {
+      case K::kNone: break;
+      case K::kNoneFirst: ++none_first; break;
+      case K::kPoseWithNoBlock: ++pose_with_no_block; break;
+      case K::kWrongSegment:
+        if (m.surface == "load")
+          ++segment_of_load;
+        else if (m.surface.rfind("block_face", 0) == 0 || m.surface.rfind("bevel", 0) == 0)
+          ++segment_of_other_block;
+        else
+          ++segment_of_other;
+        break;
+      case K::kBlockLeftOut:
+        left_out_one_segment += m.segmentation == S::kOneSegment;
+        left_out_split += m.segmentation == S::kSplit;
+        left_out_merged += m.segmentation == S::kMerged;
+        left_out_no_samples += m.segmentation == S::kNoSamples;
+        break;
+    }
+  }
+  nlohmann::json Json() const {
+    return {{"misassociated", total},
+            {"none_first", none_first},
+            {"pose_with_no_block", pose_with_no_block},
+            {"wrong_segment", {{"load", segment_of_load}, {"other_block", segment_of_other_block}, {"other", segment_of_other}}},
+            {"block_left_out",
+             {{"one_segment", left_out_one_segment},
+              {"split", left_out_split},
+              {"merged", left_out_merged},
+              {"no_samples", left_out_no_samples}}},
+            {"true_offered", true_offered}};
+  }
+};
+
 int Run(const Options& o) {
   Scenario s = LoadScenario(o.scenario);
   s.sensor_noise.calibration_error = o.calibration_error;
@@ -64,6 +113,7 @@ int Run(const Options& o) {
               "crlb th", "s/c x", "s/c y", "s/c t", "r/s x", "r/s y", "r/s t", "misas", "absent", "wrong", "hidden", "none1",
               "row px", "ms", "NEES");
   nlohmann::json rows = nlohmann::json::array();
+  std::vector<std::pair<double, CauseCounts>> cause_rows;
   std::vector<double> rs, sx, sy, st;
   for (std::size_t ri = 0; ri < ranges.size(); ++ri) {
     const double r = ranges[ri];
@@ -98,6 +148,7 @@ int Run(const Options& o) {
     // Frames with no block in view (loads or the image's sides hide all three), and
     // frames whose best reading is perception's "none" (no block seen).
     int hidden = 0, none_first = 0;
+    CauseCounts causes;
     double row2 = 0.0;
     int rown = 0;
     std::vector<double> times;
@@ -143,21 +194,27 @@ int Run(const Options& o) {
       hidden += !any_in_view;
       none_first += mission::NoneRanksFirst(obs, d);
       const bool best_true = mission::BestReadingIsTrue(obs, d, frame.truth);
-      per_frame.push_back({{"frame", f},
-                           {"label", h.label},
-                           {"error", Xyt(e)},
-                           {"reported_std", Xyt(h.covariance.diagonal().cwiseSqrt())},
-                           {"nees", frame_nees},
-                           {"none_first", mission::NoneRanksFirst(obs, d)},
-                           {"best_true", best_true}});
+      nlohmann::json record{{"frame", f},
+                            {"label", h.label},
+                            {"error", Xyt(e)},
+                            {"reported_std", Xyt(h.covariance.diagonal().cwiseSqrt())},
+                            {"nees", frame_nees},
+                            {"none_first", mission::NoneRanksFirst(obs, d)},
+                            {"best_true", best_true}};
       if (!best_true) {
+        const mission::Misassociation why = mission::ClassifyMisassociation(obs, d, frame.truth);
+        record["cause"] = {{"kind", mission::ToString(why.kind)},
+                           {"block", why.block},
+                           {"surface", why.surface},
+                           {"segmentation", mission::ToString(why.segmentation)},
+                           {"true_offered", why.true_offered}};
+        causes.Add(why);
         ++misassociated;
         // With no block in view the true reading is "none", which perception offers.
-        bool offered = !any_in_view && obs.none_log_likelihood.has_value();
-        for (const PoseHypothesis& g : obs.hypotheses) offered = offered || mission::TrueAssociation(g, d, frame.truth);
-        true_absent += !offered;
+        true_absent += !why.true_offered;
         wrong += !mission::NoneRanksFirst(obs, d) && !mission::TrueAssociation(h, d, frame.truth, true);
       }
+      per_frame.push_back(std::move(record));
     }
     const int readings = static_cast<int>(errors.size());
     Eigen::Vector3d bias = Eigen::Vector3d::Zero(), sd = Eigen::Vector3d::Zero();
@@ -201,9 +258,24 @@ int Run(const Options& o) {
                     {"nees_mean", nees},
                     {"row_rms_px", row_rms},
                     {"median_time_s", median_ms * 1e-3},
+                    {"causes", causes.Json()},
                     {"frames_with_pose", std::move(per_frame)}});
+    cause_rows.push_back({r, causes});
     if (readings > 1) rs.push_back(r), sx.push_back(sd(0)), sy.push_back(sd(1)), st.push_back(sd(2));
   }
+  // Why the best reading was not the true one, frame by frame, from the column truth.
+  std::printf(
+      "\nmisassociated frames by cause (counts): none1 = \"none\" first with a block in view; no blk = a pose\n"
+      "read with no block in view; a block given a segment mostly of a load / another block / anything else;\n"
+      "a block in view left out, its samples in one segment of their own / split over segments / merged\n"
+      "into a segment over a quarter of which is other surfaces' / not sampled; offered = the true reading\n"
+      "among those offered\n\n");
+  std::printf("%5s %5s | %5s %6s | %5s %5s %5s | %5s %5s %6s %5s | %7s\n", "range", "misas", "none1", "no blk",
+              "load", "block", "other", "one", "split", "merged", "none", "offered");
+  for (const auto& [r, c] : cause_rows)
+    std::printf("%5.2f %5d | %5d %6d | %5d %5d %5d | %5d %5d %6d %5d | %7d\n", r, c.total, c.none_first,
+                c.pose_with_no_block, c.segment_of_load, c.segment_of_other_block, c.segment_of_other,
+                c.left_out_one_segment, c.left_out_split, c.left_out_merged, c.left_out_no_samples, c.true_offered);
   const double ex = LogSlope(rs, sx), ey = LogSlope(rs, sy), et = LogSlope(rs, st);
   std::printf("\nexponents of std against range: x %.2f, y %.2f, theta %.2f (seed: r^2, r, r^2.5)\n", ex, ey, et);
   std::printf(

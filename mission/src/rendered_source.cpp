@@ -2,19 +2,31 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
 
 namespace palletdock::mission {
 
 namespace {
+// Whether column truth c shows block j's face or bevel.
+bool OwnColumn(const sim::ColumnTruth& c, int j) {
+  return c.block == j && (c.label == sim::SurfaceLabel::kBlockFace || c.label == sim::SurfaceLabel::kBevel);
+}
+
+// The column truth under peak p, or nullptr outside the image.
+const sim::ColumnTruth* ColumnOf(const perception::StripePeak& p, const sim::FrameTruth& truth) {
+  const auto u = static_cast<std::size_t>(std::lround(p.u_px));
+  return u < truth.columns.size() ? &truth.columns[u] : nullptr;
+}
+
 // The number of samples of segment `s` whose column shows block j's face or bevel.
 int OwnSamples(const perception::Segment& s, int j, const perception::PerceptionDetails& d,
                const sim::FrameTruth& truth) {
   int own = 0;
   for (int i = s.first; i <= s.last; ++i) {
-    const auto u = static_cast<std::size_t>(std::lround(d.peaks[static_cast<std::size_t>(i)].u_px));
-    if (u >= truth.columns.size()) continue;
-    const sim::ColumnTruth& c = truth.columns[u];
-    own += c.block == j && (c.label == sim::SurfaceLabel::kBlockFace || c.label == sim::SurfaceLabel::kBevel);
+    const sim::ColumnTruth* c = ColumnOf(d.peaks[static_cast<std::size_t>(i)], truth);
+    own += c != nullptr && OwnColumn(*c, j);
   }
   return own;
 }
@@ -66,6 +78,92 @@ bool BestReadingIsTrue(const Observation& o, const perception::PerceptionDetails
 
 bool NoneRanksFirst(const Observation& o, const perception::PerceptionDetails& details) {
   return o.HasPose() && o.none_log_likelihood && details.none_rank > details.best_rank;
+}
+
+Misassociation ClassifyMisassociation(const Observation& o, const perception::PerceptionDetails& details,
+                                      const sim::FrameTruth& truth) {
+  Misassociation m;
+  if (!o.HasPose() || BestReadingIsTrue(o, details, truth)) return m;
+  bool any_in_view = false;
+  for (int j = 0; j < 3; ++j) any_in_view = any_in_view || FaceInView(j, truth);
+  m.true_offered = !any_in_view && o.none_log_likelihood.has_value();
+  for (const PoseHypothesis& g : o.hypotheses) m.true_offered = m.true_offered || TrueAssociation(g, details, truth);
+  if (NoneRanksFirst(o, details)) {
+    m.kind = Misassociation::Kind::kNoneFirst;
+    return m;
+  }
+  if (!any_in_view) {
+    m.kind = Misassociation::Kind::kPoseWithNoBlock;
+    return m;
+  }
+  const PoseHypothesis& h = o.hypotheses.front();
+  const int n_blocks = static_cast<int>(h.segment_of_block.size());
+  for (int j = 0; j < n_blocks; ++j) {
+    const int k = h.segment_of_block[static_cast<std::size_t>(j)];
+    if (k < 0 || k >= static_cast<int>(details.segments.size())) continue;
+    const perception::Segment& s = details.segments[static_cast<std::size_t>(k)];
+    if (2 * OwnSamples(s, j, details, truth) > s.Samples()) continue;
+    m.kind = Misassociation::Kind::kWrongSegment;
+    m.block = j;
+    std::vector<std::pair<std::string, int>> counts;
+    for (int i = s.first; i <= s.last; ++i) {
+      const sim::ColumnTruth* c = ColumnOf(details.peaks[static_cast<std::size_t>(i)], truth);
+      if (c == nullptr || OwnColumn(*c, j)) continue;
+      const std::string name = std::string(sim::ToString(c->label)) + (c->block >= 0 ? std::to_string(c->block) : "");
+      auto it = std::find_if(counts.begin(), counts.end(), [&](const auto& e) { return e.first == name; });
+      if (it == counts.end())
+        counts.push_back({name, 1});
+      else
+        ++it->second;
+    }
+    const auto top = std::max_element(counts.begin(), counts.end(),
+                                      [](const auto& a, const auto& b) { return a.second < b.second; });
+    m.surface = top != counts.end() ? top->first : "none";
+    return m;
+  }
+  for (int j = 0; j < n_blocks; ++j) {
+    if (h.segment_of_block[static_cast<std::size_t>(j)] >= 0 || !FaceInView(j, truth)) continue;
+    m.kind = Misassociation::Kind::kBlockLeftOut;
+    m.block = j;
+    int total = 0, best_own = 0, best_samples = 0;
+    for (const perception::Segment& s : details.segments) {
+      const int own = OwnSamples(s, j, details, truth);
+      total += own;
+      if (own > best_own) best_own = own, best_samples = s.Samples();
+    }
+    if (total == 0)
+      m.segmentation = Misassociation::Segmentation::kNoSamples;
+    else if (4 * best_own < 3 * total)
+      m.segmentation = Misassociation::Segmentation::kSplit;
+    else if (4 * best_own < 3 * best_samples)
+      m.segmentation = Misassociation::Segmentation::kMerged;
+    else
+      m.segmentation = Misassociation::Segmentation::kOneSegment;
+    return m;
+  }
+  return m;  // not reached: BestReadingIsTrue failed for one of the reasons above
+}
+
+const char* ToString(Misassociation::Kind kind) {
+  switch (kind) {
+    case Misassociation::Kind::kNone: return "none";
+    case Misassociation::Kind::kNoneFirst: return "none_first";
+    case Misassociation::Kind::kPoseWithNoBlock: return "pose_with_no_block";
+    case Misassociation::Kind::kWrongSegment: return "wrong_segment";
+    case Misassociation::Kind::kBlockLeftOut: return "block_left_out";
+  }
+  return "none";
+}
+
+const char* ToString(Misassociation::Segmentation segmentation) {
+  switch (segmentation) {
+    case Misassociation::Segmentation::kNotApplicable: return "n/a";
+    case Misassociation::Segmentation::kOneSegment: return "one_segment";
+    case Misassociation::Segmentation::kSplit: return "split";
+    case Misassociation::Segmentation::kMerged: return "merged";
+    case Misassociation::Segmentation::kNoSamples: return "no_samples";
+  }
+  return "n/a";
 }
 
 RenderedObservationSource::RenderedObservationSource(const Scenario& scenario,

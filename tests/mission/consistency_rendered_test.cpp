@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -10,6 +11,27 @@ namespace palletdock::mission {
 namespace {
 
 Scenario Default() { return LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/default.json"); }
+
+// The default scenario's frame straight in front of the pallet at 2.5 m (scene and
+// camera 5, render seed 11), read with a prior at the truth: every block in view.
+struct ReadFrame {
+  sim::RenderedFrame f;
+  perception::PerceptionDetails d;
+  Observation obs;
+};
+ReadFrame FrameAt2p5m() {
+  const Scenario sc = Default();
+  const sim::Scene scene(sc, 5);
+  const sim::Renderer renderer(scene, sim::DrawTrueCamera(sc.camera, sc.sensor_noise, 5), sc.render);
+  const perception::Perception perception(sc.camera, sc.pallet, sc.sensor_noise);
+  const Pose2 X_VP{2.5, 0.0, 0.0};
+  ReadFrame r{renderer.Render(X_VP, 11), {}, {}};
+  Gaussian3 prior;
+  prior.mean = X_VP.Vector();
+  prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 0.035 * 0.035).asDiagonal();
+  r.obs = perception.Process(r.f.image, prior, &r.d);
+  return r;
+}
 
 TEST(RenderedConsistency, TheSimulatorsVehicleIsConsistentWithTheFiltersMotionModel) {
   // Model-sampled measurements (no decoys) and the simulator's vehicle: the only thing
@@ -73,17 +95,7 @@ TEST(RenderedConsistency, TrueAssociationRejectsAShiftedAssignment) {
   // A frame straight in front of the pallet at 2.5 m: the best hypothesis is the true
   // association, and the same segments shifted by one block (right segment taken for
   // the middle block, and so on) is not.
-  const Scenario sc = Default();
-  const sim::Scene scene(sc, 5);
-  const sim::Renderer renderer(scene, sim::DrawTrueCamera(sc.camera, sc.sensor_noise, 5), sc.render);
-  const perception::Perception perception(sc.camera, sc.pallet, sc.sensor_noise);
-  const Pose2 X_VP{2.5, 0.0, 0.0};
-  const sim::RenderedFrame f = renderer.Render(X_VP, 11);
-  Gaussian3 prior;
-  prior.mean = X_VP.Vector();
-  prior.covariance = Eigen::Vector3d(0.03 * 0.03, 0.03 * 0.03, 0.035 * 0.035).asDiagonal();
-  perception::PerceptionDetails d;
-  const Observation obs = perception.Process(f.image, prior, &d);
+  const auto& [f, d, obs] = FrameAt2p5m();
   ASSERT_TRUE(obs.HasPose()) << obs.message;
   const PoseHypothesis& best = obs.hypotheses.front();
   ASSERT_EQ(best.segment_of_block.size(), 3u);
@@ -105,6 +117,88 @@ TEST(RenderedConsistency, TrueAssociationRejectsAShiftedAssignment) {
   PoseHypothesis one_shifted = best;
   one_shifted.segment_of_block = {-1, best.segment_of_block[0], -1};
   EXPECT_FALSE(TrueAssociation(one_shifted, d, f.truth, /*allow_missed_blocks=*/true));
+}
+
+TEST(RenderedConsistency, ClassifiesWhyTheBestReadingIsNotTrue) {
+  // FrameAt2p5m (every block in view, the best hypothesis true), its best
+  // hypothesis altered into each kind of misassociation that `palletdock accuracy`
+  // counts, and the segments altered into the ways a left-out block can be segmented.
+  const auto& [f, d, obs] = FrameAt2p5m();
+  ASSERT_TRUE(obs.HasPose()) << obs.message;
+  ASSERT_TRUE(BestReadingIsTrue(obs, d, f.truth));
+  using Kind = Misassociation::Kind;
+  using Seg = Misassociation::Segmentation;
+  EXPECT_EQ(ClassifyMisassociation(obs, d, f.truth).kind, Kind::kNone);
+  const PoseHypothesis& best = obs.hypotheses.front();
+  auto with_best = [&](const PoseHypothesis& h) {
+    Observation o = obs;
+    o.hypotheses = {h, best};  // the true reading still offered, second
+    return o;
+  };
+
+  // "None" ranked first with blocks in view.
+  {
+    perception::PerceptionDetails dn = d;
+    dn.none_rank = dn.best_rank + 1.0;
+    const Misassociation m = ClassifyMisassociation(obs, dn, f.truth);
+    EXPECT_EQ(m.kind, Kind::kNoneFirst);
+    EXPECT_TRUE(m.true_offered);
+  }
+  // The right block's segment given to the middle block, and so on: the first block
+  // (right to left) with a segment not its own is the middle one, its segment the right
+  // block's face.
+  {
+    PoseHypothesis shifted = best;
+    shifted.segment_of_block = {-1, best.segment_of_block[0], best.segment_of_block[1]};
+    const Misassociation m = ClassifyMisassociation(with_best(shifted), d, f.truth);
+    EXPECT_EQ(m.kind, Kind::kWrongSegment);
+    EXPECT_EQ(m.block, 1);
+    EXPECT_EQ(m.surface, "block_face0");
+    EXPECT_TRUE(m.true_offered);
+  }
+  // The middle block left out, its segment whole.
+  PoseHypothesis hidden = best;
+  hidden.segment_of_block[1] = -1;
+  {
+    const Misassociation m = ClassifyMisassociation(with_best(hidden), d, f.truth);
+    EXPECT_EQ(m.kind, Kind::kBlockLeftOut);
+    EXPECT_EQ(m.block, 1);
+    EXPECT_EQ(m.segmentation, Seg::kOneSegment);
+    Observation alone = obs;
+    alone.hypotheses = {hidden};
+    EXPECT_FALSE(ClassifyMisassociation(alone, d, f.truth).true_offered);
+  }
+  const int k = best.segment_of_block[1];
+  const perception::Segment middle = d.segments[static_cast<std::size_t>(k)];
+  ASSERT_GE(middle.Samples(), 20);
+  // ... its segment cut in two halves ...
+  {
+    perception::PerceptionDetails ds = d;
+    perception::Segment a = middle, b = middle;
+    a.last = middle.first + middle.Samples() / 2 - 1;
+    b.first = a.last + 1;
+    ds.segments[static_cast<std::size_t>(k)] = a;
+    ds.segments.push_back(b);
+    EXPECT_EQ(ClassifyMisassociation(with_best(hidden), ds, f.truth).segmentation, Seg::kSplit);
+  }
+  // ... or run on over both neighbours' samples and everything between: over a
+  // quarter of it other surfaces' samples.
+  {
+    perception::PerceptionDetails dm = d;
+    const perception::Segment& left = d.segments[static_cast<std::size_t>(best.segment_of_block[2])];
+    const perception::Segment& right = d.segments[static_cast<std::size_t>(best.segment_of_block[0])];
+    ASSERT_LT(left.last, middle.first);  // the left block is on the image's left
+    ASSERT_GT(right.first, middle.last);
+    perception::Segment merged = middle;
+    merged.first = left.first;
+    merged.last = right.last;
+    dm.segments[static_cast<std::size_t>(k)] = merged;
+    EXPECT_EQ(ClassifyMisassociation(with_best(hidden), dm, f.truth).segmentation, Seg::kMerged);
+  }
+  // No block in view is a separate kind; a frame whose best pose is read there is
+  // "pose_with_no_block" (accuracy's clutter frames), not a wrong segment.
+  EXPECT_STREQ(ToString(Kind::kPoseWithNoBlock), "pose_with_no_block");
+  EXPECT_STREQ(ToString(Seg::kMerged), "merged");
 }
 
 // Clutter consistency trial seed 19, its first frame (3.9 m, the prior's region of

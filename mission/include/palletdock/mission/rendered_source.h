@@ -19,6 +19,7 @@
 #include <memory>
 #include <optional>
 #include <random>
+#include <string>
 
 #include "palletdock/estimator/consistency.h"
 #include "palletdock/model/scenario.h"
@@ -61,6 +62,44 @@ bool NoneRanksFirst(const Observation& o, const perception::PerceptionDetails& d
 /// TrueAssociation (every block in view assigned) holds.
 bool BestReadingIsTrue(const Observation& o, const perception::PerceptionDetails& details,
                        const sim::FrameTruth& truth);
+
+/// Why a frame's best reading is not its true association (BestReadingIsTrue false),
+/// read from the renderer's column truth: the classes `palletdock accuracy` counts.
+struct Misassociation {
+  enum class Kind {
+    kNone,             ///< the best reading is the true association
+    kNoneFirst,        ///< "none" ranks first although a block is in view
+    kPoseWithNoBlock,  ///< no block in view, yet a pose reading ranks first
+    kWrongSegment,     ///< a block is given a segment whose samples are mostly not its own
+    kBlockLeftOut,     ///< a block in view is left unassigned (the others assigned rightly)
+  };
+  /// kBlockLeftOut: how the left-out block's face and bevel samples were segmented.
+  enum class Segmentation {
+    kNotApplicable,
+    kOneSegment,  ///< 75 % or more of them in one segment, itself 75 % or more theirs
+    kSplit,       ///< spread over segments, none holding 75 % of them
+    kMerged,      ///< 75 % or more in one segment, over a quarter of it other surfaces' (a flush neighbour)
+    kNoSamples,   ///< no stripe sample on them
+  };
+  Kind kind{Kind::kNone};
+  int block{-1};  ///< the block concerned (0 right, 1 middle, 2 left); -1 for the first two kinds
+  /// kWrongSegment: what most of the segment's other samples show ("load", "block_face1",
+  /// "distractor", ...: sim::ToString of the column label, with the block index).
+  std::string surface{};
+  Segmentation segmentation{Segmentation::kNotApplicable};
+  /// Whether a true reading was among those offered: a hypothesis with TrueAssociation,
+  /// or "none" when no block is in view.
+  bool true_offered{false};
+};
+
+/// The cause of a misassociated frame; kind kNone when BestReadingIsTrue holds. A
+/// wrong segment is reported before a left-out block, and of several blocks the
+/// first (right to left).
+Misassociation ClassifyMisassociation(const Observation& o, const perception::PerceptionDetails& details,
+                                      const sim::FrameTruth& truth);
+
+const char* ToString(Misassociation::Kind kind);
+const char* ToString(Misassociation::Segmentation segmentation);
 
 /// What the rendered source saw over all its frames.
 struct RenderedSourceCounts {
