@@ -62,6 +62,19 @@ std::vector<double> WeighedByTrack(const Observation& o, std::vector<double> log
   return log_q;
 }
 
+// Whether "none of them" (log_p_none, normalised with the hypotheses' log_p) outweighs
+// every hypothesis as a restart from `track` would weigh them (WeighedByTrack with
+// `inflation`): its probability times clutter_density, as the update weighs the missed
+// child, against each hypothesis's probability times its density under the inflated
+// track. With inflation 0 (the restart ignores the track) the probabilities alone.
+bool NoneOutweighsRestart(const Observation& o, const std::vector<double>& log_p, double log_p_none,
+                          double clutter_density, const Gaussian3& track, double inflation) {
+  if (!std::isfinite(log_p_none)) return false;
+  if (inflation <= 0.0) return log_p_none > *std::max_element(log_p.begin(), log_p.end());
+  const std::vector<double> weighed = WeighedByTrack(o, log_p, track, inflation);
+  return log_p_none + std::log(clutter_density) >= *std::max_element(weighed.begin(), weighed.end());
+}
+
 // The point of the pallet frame (pallet coordinates) about which a reading's heading
 // error turns it: where the reading's position is uncorrelated with its heading. For a
 // block read alone it is that block's front, 0.35 m from the origin.
@@ -426,6 +439,18 @@ UpdateSummary Estimator::Update(const Observation& o) {
   const double log_p_none = none_model ? log_p.back() : -std::numeric_limits<double>::infinity();
   if (none_model) log_p.pop_back();
   const bool none_likelier = none_model && log_p_none > *std::max_element(log_p.begin(), log_p.end());
+  // A lost track restarts from the observation unless "none of them" outweighs every
+  // hypothesis there: a frame that sees no block (its readings a load's faces) must not
+  // restart the track on a false reading; it is one more miss.
+  if (initialised() && next.belief.lost && options_.reinitialise_when_lost && none_model &&
+      NoneOutweighsRestart(o, log_p, log_p_none, options_.clutter_density, next.belief.mixture.MomentMatched(),
+                           options_.lost_prior_inflation)) {
+    summary.outcome = UpdateSummary::Outcome::kPredictOnly;
+    summary.message = "track lost; not restarted: no block seen is likelier than every hypothesis";
+    Miss(summary.message, &next);
+    state_ = std::move(next);
+    return summary;
+  }
   if (!initialised() || (next.belief.lost && options_.reinitialise_when_lost)) {
     // A lost track still says where the pallet can be: its covariance has grown with
     // the motion over the misses (lost_prior_inflation; 0: the observation alone).
@@ -588,7 +613,13 @@ UpdateSummary Estimator::Update(const Observation& o) {
     summary.outcome = UpdateSummary::Outcome::kAllGated;
     summary.message = "every hypothesis (" + std::to_string(o.hypotheses.size()) + ") gated out (smallest d2 " +
                       FormatNumber(smallest_d2) + " > gate " + FormatNumber(gate_d2_) + ")";
-    if (o.status == ObservationStatus::kOk && !none_likelier) ++next.gated_streak;
+    // A frame that sees no block (its "none" outweighs every hypothesis as the restart
+    // would weigh them) is no evidence against the track.
+    if (o.status == ObservationStatus::kOk &&
+        !(none_model && NoneOutweighsRestart(o, log_p, log_p_none, options_.clutter_density,
+                                             next.belief.mixture.MomentMatched(),
+                                             options_.reinitialise_prior_inflation)))
+      ++next.gated_streak;
     if (options_.reinitialise_after_gated > 0 && next.gated_streak >= options_.reinitialise_after_gated &&
         next.gated_streak_moved) {
       const int streak = next.gated_streak;

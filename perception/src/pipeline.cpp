@@ -339,7 +339,18 @@ struct Candidate {
   FrontFitResult fit;
   std::vector<StripeSample> samples;
   std::vector<EdgeFeature> edges;
+  // A segment that may not be read as an occluder ("none of them"'s false reading).
+  int not_occluder{-1};
+  // Set by each scoring: per segment, whether it was read as an occluder.
+  mutable std::vector<bool> occluding{};
 };
+
+// The segment of a hypothesis's first assigned block (the one its pose rests on), or -1.
+int FirstAssignedSegment(const PoseHypothesis& h) {
+  for (int k : h.segment_of_block)
+    if (k >= 0) return k;
+  return -1;
+}
 
 }  // namespace
 
@@ -1265,7 +1276,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       int occluder_k = -1;
       for (int k : cand) {
         const SegmentLine& l = seg_lines[k];
-        if (!l.valid || used_occluders[k] ||
+        if (!l.valid || used_occluders[k] || k == c.not_occluder ||
             std::find(c.hypothesis.segment_of_block.begin(), c.hypothesis.segment_of_block.end(), k) !=
                 c.hypothesis.segment_of_block.end())
           continue;
@@ -1309,6 +1320,7 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     for (const EdgeFeature& e : c.edges)
       if (e.kind == EdgeKind::kFlatEnd && side_edges(c.edges, e.block, e.side) == 1)
         t.missed_bevels += options_.log_missed_bevel;
+    c.occluding = used_occluders;
     if (terms) *terms = t;
     return t.Sum();
   };
@@ -1859,14 +1871,38 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     const auto q = camera_.Triangulate({s.u_px, s.v_px});
     obs.points.push_back({s.u_px, s.v_px, *q});
   }
-  // None of them true: the best one's pose with no block seen.
+  // None of them true: the best one's pose with no block seen. Without a prior "none"
+  // ranks with its log-likelihood whatever it reads as occluders, as the hypotheses
+  // rank with theirs.
+  double none_any_occluder = 0.0;
   {
     Candidate none = fitted.front();
     none.geometry = 0.0;
     none.fit.log_size_prior = 0.0;
     none.edges.clear();
     std::fill(none.hypothesis.segment_of_block.begin(), none.hypothesis.segment_of_block.end(), -1);
-    obs.none_log_likelihood = log_likelihood(none, details ? &det.none_terms : nullptr);
+    LikelihoodTerms occ_terms;
+    none_any_occluder = log_likelihood(none, &occ_terms);
+    // The best hypothesis's pose is, under "none", a false reading made by its first
+    // assigned segment, whose density (false_reading_density) the consumer adds. That
+    // segment read as an occluder instead has its placement density in the
+    // log-likelihood already (against clutter's, log_place_clutter); scored as the
+    // false reading's too it would count twice. So "none" is the likelier of: that
+    // segment not an occluder, the false reading; or that segment an occluder, its
+    // placement in place of the false reading's density.
+    const int anchor = FirstAssignedSegment(fitted.front().hypothesis);
+    if (options_.none_anchor_once && anchor >= 0 && none.occluding[static_cast<std::size_t>(anchor)]) {
+      Candidate as_false = none;
+      as_false.not_occluder = anchor;
+      LikelihoodTerms false_terms;
+      const double ll_false = log_likelihood(as_false, &false_terms);
+      const double ll_occ = none_any_occluder + log_place_clutter - std::log(options_.false_reading_density);
+      obs.none_log_likelihood = std::max(ll_false, ll_occ);
+      if (details) det.none_terms = ll_false >= ll_occ ? false_terms : occ_terms;
+    } else {
+      obs.none_log_likelihood = none_any_occluder;
+      if (details) det.none_terms = occ_terms;
+    }
   }
   // Ranked as the hypotheses are: with a prior, each hypothesis's rank adds its pose's
   // log-density under the prior (less the constant 1.5 log 2 pi), and "none" adds that
@@ -1874,8 +1910,9 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   // is weighed, EstimatorOptions::clutter_density). Without a prior, the
   // log-likelihoods.
   det.best_rank = fitted.front().rank;
-  det.none_rank = *obs.none_log_likelihood +
-                  (prior ? std::log(options_.false_reading_density) + 1.5 * std::log(2.0 * std::numbers::pi) : 0.0);
+  det.none_rank = prior ? *obs.none_log_likelihood + std::log(options_.false_reading_density) +
+                              1.5 * std::log(2.0 * std::numbers::pi)
+                        : none_any_occluder;
   const PoseHypothesis& h0 = obs.hypotheses.front();
   std::string msg = std::to_string(obs.hypotheses.size()) + " hypotheses; best '" + h0.label + "' (" +
                     std::to_string(fitted.front().fit.samples_used) + " samples, " +

@@ -329,6 +329,20 @@ TEST(Association, RestartWeighsTheHypothesesByWhereTheTrackWas) {
   ExpectRestartedOnto(est, r, "R-M-L", 0, 100.0, 0.9);
 }
 
+// An estimator with `o` (max_consecutive_misses set to 3) from `prior`, after three
+// frames without a pallet (times 0, 1, 2): its track is lost.
+Estimator LostAfterThreeEmptyFrames(EstimatorOptions o, const Gaussian3& prior) {
+  o.max_consecutive_misses = 3;
+  Estimator est(o, prior);
+  Observation nothing;
+  nothing.status = ObservationStatus::kNoPalletInView;
+  for (int f = 0; f < 3; ++f) {
+    nothing.time_s = f;
+    est.Update(nothing);
+  }
+  return est;
+}
+
 // A track lost after frames without a pallet reinitialises from the next observation,
 // each hypothesis weighed by its density under the lost track (lost_prior_inflation, 1):
 // of two readings a block spacing apart, the one 2 cm from a track of 10 cm std wins
@@ -344,15 +358,8 @@ TEST(Association, LostTrackReinitialisesWhereItWas) {
   obs.hypotheses = {{{3.0, 0.02, 0.0}, R, 0.0, "_-_-R", {}}, {{3.0, -0.68, 0.0}, R, 3.0, "L-_-_", {}}};
   for (const double k : {1.0, 0.0}) {
     EstimatorOptions o = KeepEveryComponent();
-    o.max_consecutive_misses = 3;
     o.lost_prior_inflation = k;
-    Estimator est(o, prior);
-    Observation none;
-    none.status = ObservationStatus::kNoPalletInView;
-    for (int f = 0; f < 3; ++f) {
-      none.time_s = f;
-      est.Update(none);
-    }
+    Estimator est = LostAfterThreeEmptyFrames(o, prior);
     ASSERT_TRUE(est.belief().lost);
     const Gaussian3 track = est.belief().mixture.MomentMatched();
     EXPECT_EQ(est.Update(obs).outcome, UpdateSummary::Outcome::kInitialised);
@@ -361,6 +368,77 @@ TEST(Association, LostTrackReinitialisesWhereItWas) {
       EXPECT_GT(WeightOf(est, "_-_-R"), 0.99);
     } else {
       EXPECT_NEAR(WeightOf(est, "_-_-R"), 1.0 / (1.0 + std::exp(3.0)), 1e-9);
+    }
+  }
+}
+
+// Whether a gated frame sees no block is judged as the restart would weigh its
+// readings: "none"'s probability times clutter_density against each reading's
+// probability times its density under the track with the std multiplied by
+// reinitialise_prior_inflation (10). Here a track of 12.7 mm std in x is offered a load's
+// face 56 mm short of it (read as the middle block, 14 nats less likely than "none") and
+// the same face a block spacing to the side (3 nats likelier than "none"). The second is
+// no restart's choice, so these frames see no block and do not restart the track; with
+// "none" 40 nats down they do, onto the first. (Clutter study, paper policy, trial seed
+// 14: the restart onto the load's face docked 57 mm short.)
+TEST(Association, GatedFramesRestartOnlyWhenAReadingTheRestartWouldTakeBeatsNone) {
+  const Gaussian3 prior{{1.5, 0.0, 0.0}, Eigen::Vector3d(0.0127 * 0.0127, 0.003 * 0.003, 0.035 * 0.035).asDiagonal()};
+  const Eigen::Matrix3d R = Eigen::Vector3d(1e-8, 1e-7, 1e-6).asDiagonal();
+  for (const double none_ll : {-10.4, -40.0}) {
+    SCOPED_TRACE(none_ll);
+    EstimatorOptions o = KeepEveryComponent();
+    Estimator est(o, prior);
+    UpdateSummary last;
+    for (int k = 0; k < 2; ++k) {
+      est.Predict(Control{0.1, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-10, 1.0);
+      const Gaussian3 track = est.belief().mixture.MomentMatched();
+      Observation obs;
+      obs.time_s = 1.0 + k;
+      obs.status = ObservationStatus::kOk;
+      obs.hypotheses = {{{track.mean.x() - 0.056, 0.006, 0.0}, R, -24.0, "_-M-_ a", {}},
+                        {{track.mean.x() - 0.03, 0.32, 0.0}, R, -7.0, "_-M-_ b", {}}};
+      obs.none_log_likelihood = none_ll;
+      last = est.Update(obs);
+      if (k == 0) {
+        EXPECT_EQ(last.outcome, UpdateSummary::Outcome::kAllGated) << last.message;
+      }
+    }
+    if (none_ll > -20.0) {
+      EXPECT_EQ(last.outcome, UpdateSummary::Outcome::kAllGated) << last.message;
+      EXPECT_NEAR(est.belief().mixture.MomentMatched().mean.y(), 0.0, 1e-9);
+    } else {
+      ASSERT_EQ(last.outcome, UpdateSummary::Outcome::kReinitialised) << last.message;
+      EXPECT_GT(WeightOf(est, "_-M-_ a"), 0.99);
+    }
+  }
+}
+
+// A lost track does not restart from a frame whose "none of them", times
+// clutter_density, outweighs each reading times its density under the lost track
+// (lost_prior_inflation): the frame is one more miss and the track stays lost. A frame
+// whose reading outweighs "none" restarts it.
+TEST(Association, LostTrackDoesNotRestartFromAFrameThatSeesNoBlock) {
+  const Gaussian3 prior{{3.0, 0.0, 0.0}, Eigen::Vector3d(0.01, 0.01, 0.01).asDiagonal()};
+  const Eigen::Matrix3d R = Eigen::Vector3d(1e-4, 1e-4, 1e-4).asDiagonal();
+  for (const double none_ll : {10.0, -30.0}) {
+    SCOPED_TRACE(none_ll);
+    Estimator est = LostAfterThreeEmptyFrames(KeepEveryComponent(), prior);
+    ASSERT_TRUE(est.belief().lost);
+    Observation obs;
+    obs.status = ObservationStatus::kOk;
+    obs.time_s = 3.0;
+    obs.hypotheses = {{{2.95, 0.02, 0.0}, R, 0.0, "_-M-_", {}}};
+    obs.none_log_likelihood = none_ll;
+    const UpdateSummary s = est.Update(obs);
+    if (none_ll > 0.0) {
+      EXPECT_EQ(s.outcome, UpdateSummary::Outcome::kPredictOnly) << s.message;
+      EXPECT_TRUE(est.belief().lost);
+      EXPECT_EQ(est.consecutive_misses(), 4);
+      EXPECT_NEAR(est.belief().mixture.MomentMatched().mean.x(), 3.0, 1e-12);
+    } else {
+      EXPECT_EQ(s.outcome, UpdateSummary::Outcome::kInitialised) << s.message;
+      EXPECT_FALSE(est.belief().lost);
+      EXPECT_NEAR(est.belief().mixture.MomentMatched().mean.x(), 2.95, 1e-12);
     }
   }
 }

@@ -663,13 +663,16 @@ TEST(RenderedFrames, LoadsFaceRunningOnOverTheDeckTellsItFromABlock) {
 
 // Frames 12 and 36 of `palletdock accuracy --scenario scenarios/clutter.json --frames 40
 // --scenes 40` at 3.5 m: loads hide the outer blocks and only the middle block is in
-// view. With `with` its reading is the best (it ranks above "none of them"); with
-// `without` "none" ranks first, which counts as misassociated with a block in view.
+// view. With `with` its reading is the best (it ranks above "none of them"). With
+// `without` "none" ranked first until stop 34; since "none" counts its anchor's
+// placement once (PerceptionOptions::none_anchor_once) the reading still ranks first
+// there, but its lead over "none" is smaller.
 void ExpectMiddleBlockAloneIsRead(const ClutterFrame& c, const PerceptionOptions& with,
                                   const PerceptionOptions& without) {
   EXPECT_FALSE(mission::FaceInView(0, c.frame.truth));
   EXPECT_TRUE(mission::FaceInView(1, c.frame.truth));
   EXPECT_FALSE(mission::FaceInView(2, c.frame.truth));
+  double lead[2] = {0.0, 0.0};
   for (const bool on : {true, false}) {
     SCOPED_TRACE(on ? "with" : "without");
     const Perception perception(c.scenario.camera, c.scenario.pallet, c.scenario.sensor_noise, on ? with : without);
@@ -677,12 +680,14 @@ void ExpectMiddleBlockAloneIsRead(const ClutterFrame& c, const PerceptionOptions
     const Observation o = perception.Process(c.frame.image, c.prior, &d);
     ASSERT_TRUE(o.HasPose()) << o.message;
     EXPECT_TRUE(mission::TrueAssociation(o.hypotheses.front(), d, c.frame.truth)) << o.hypotheses.front().label;
-    EXPECT_EQ(mission::NoneRanksFirst(o, d), !on) << o.message;
-    EXPECT_EQ(mission::BestReadingIsTrue(o, d, c.frame.truth), on) << o.message;
+    lead[on ? 0 : 1] = d.best_rank - d.none_rank;
     if (on) {
+      EXPECT_FALSE(mission::NoneRanksFirst(o, d)) << o.message;
+      EXPECT_TRUE(mission::BestReadingIsTrue(o, d, c.frame.truth)) << o.message;
       EXPECT_LT(Nees(o.hypotheses.front(), c.frame.truth.X_VP), 16.3 * 1.25 * 1.25);
     }
   }
+  EXPECT_GT(lead[0], lead[1]) << "the reading's lead over none with and without";
 }
 
 // Frame 12: the load in the slot right of the middle block hangs over the deck's board,
@@ -726,11 +731,10 @@ TEST(RenderedFrames, BoardCoveredOverABlockIsNotRead) {
 
 // Frames 94 at 1 m and 111 at 1.5 m of `palletdock accuracy --scenario
 // scenarios/clutter.json --frames 200 --scenes 200`: loads hide two blocks and one is in
-// view. On the log-likelihoods alone "none of them" leads its reading (by 0.4 and 1.2
-// nats): a block-like segment is a block or a load at the block's place. The
-// hypotheses are ranked with the prior's log-density of their poses; "none", ranked
-// the same way with the density of a false reading's pose (false_reading_density, as
-// the estimator's missed child is weighed), falls below the lone block's reading.
+// view: a block-like segment is a block or a load at the block's place. The hypotheses
+// are ranked with the prior's log-density of their poses; "none", ranked the same way
+// with the density of a false reading's pose (false_reading_density), falls below the
+// lone block's reading. Since stop 34 the log-likelihoods alone do so too (below).
 TEST(RenderedFrames, NoneIsRankedWithThePriorAsTheHypothesesAre) {
   struct Case {
     std::uint64_t scene_seed, render_seed;
@@ -750,7 +754,10 @@ TEST(RenderedFrames, NoneIsRankedWithThePriorAsTheHypothesesAre) {
     ASSERT_TRUE(o.none_log_likelihood.has_value());
     const PoseHypothesis& h = o.hypotheses.front();
     EXPECT_TRUE(mission::TrueAssociation(h, d, c.frame.truth)) << h.label;
-    EXPECT_GT(*o.none_log_likelihood, h.log_likelihood) << "the log-likelihoods alone put none first";
+    // Until stop 34 the log-likelihoods alone put "none" first here (by 0.4 and 1.2
+    // nats): it counted the lone block's placement twice, as the false reading's and as
+    // the occluder's (PerceptionOptions::none_anchor_once).
+    EXPECT_GT(h.log_likelihood, *o.none_log_likelihood) << "the placement counted once";
     EXPECT_NEAR(d.none_rank,
                 *o.none_log_likelihood + std::log(PerceptionOptions{}.false_reading_density) +
                     1.5 * std::log(2.0 * std::numbers::pi),

@@ -75,10 +75,13 @@ struct EstimatorOptions {
   /// (label suffix "|-") that keeps its prediction, weighted by clutter_probability *
   /// clutter_density against (1 - clutter_probability) * likelihood for the others.
   double clutter_probability{0.0};
-  /// Density of a false pose measurement, 1/(m^2 rad): where false readings fall (a load
-  /// or an object at the pallet read as a block: about 0.2 m x 0.7 m x 0.2 rad about the
-  /// true pose, docs/estimator.md), not over the whole search region.
-  double clutter_density{30.0};
+  /// Density of a false pose measurement, 1/(m^2 rad): where false readings fall, not
+  /// over the whole search region. With perception's "none" counting its anchor
+  /// segment's placement once (PerceptionOptions::none_anchor_once), a false reading
+  /// left unexplained is a load flush with a block's place read as that block: within
+  /// about 0.04 m x 0.7 m x 0.08 rad of the true pose, some 3600; 1e4 measured best
+  /// (docs/estimator.md).
+  double clutter_density{1.0e4};
   /// When an observation reports none_log_likelihood (none of its hypotheses true: no
   /// block seen), the hypotheses' probabilities are normalised together with that
   /// alternative, and each component spawns a "missed" child (label suffix "|-") that
@@ -164,7 +167,7 @@ struct UpdateSummary {
   enum class Outcome {
     kUpdated,       ///< at least one hypothesis used
     kInitialised,   ///< the mixture was (re)initialised from the hypotheses
-    kPredictOnly,   ///< no pose in the observation: the prediction stands
+    kPredictOnly,   ///< no pose in the observation, or a lost track's frame that sees no block: the prediction stands
     kAllGated,      ///< every hypothesis was gated out by every component
     kReinitialised, ///< gated out or contradicted again (reinitialise_after_gated, reinitialise_after_contradicted): restarted from the hypotheses
   };

@@ -341,6 +341,15 @@ struct PerceptionOptions {
   /// is ranked against the hypotheses' ranks (their log-likelihoods plus their poses'
   /// log-densities under the prior) with it (PerceptionDetails::none_rank).
   double false_reading_density{30.0};
+  /// "None of them" takes the best hypothesis's pose for a false reading made by its
+  /// first assigned segment, the one that pose rests on, and the consumer adds that
+  /// reading's density (false_reading_density, EstimatorOptions::clutter_density). That
+  /// segment read as a load hiding a block has its placement density in
+  /// none_log_likelihood already. So with this set, the segment read that way takes
+  /// log_place_clutter less log false_reading_density with it (its placement in place of
+  /// the false reading's density), and "none" is the likelier of that and the segment not
+  /// an occluder. false: both densities counted.
+  bool none_anchor_once{true};
   /// Where a block's side face is in view and the stripe runs on from its face onto it
   /// (two or more samples beyond the segment's end, deeper than the face by more than
   /// the bevel plus 3 wears and 5 mm, and by less than the block's depth plus 2 cm), the
