@@ -1563,10 +1563,26 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
           if (step < 0) break;
           i = step;
         }
-        const int next = i + dir;
+        int next = i + dir;
+        const auto in_range = [&](int q) { return q >= 0 && q < static_cast<int>(det.peaks.size()); };
+        double next_reach = 1.5;
+        // A lone sample next to the end (nearer or farther than the end by more than
+        // range_jump_m and unlike the sample after it: a peak triangulated off, such as
+        // the laser grazing a side face) says nothing of where the stripe goes; the one
+        // after it does, a column further out (worn 4 m frames: a sample 0.84 m in front
+        // of the block took its stripe end away, and an edge of the side face's far end
+        // was read as the bevel's outer end, y 4 mm off against a std of 0.5 mm).
+        if (options_.stripe_end_skips_lone_sample && in_range(next) && in_range(i) &&
+            det.points_V[next].allFinite() && det.points_V[i].allFinite() &&
+            std::abs(det.points_V[next].x() - det.points_V[i].x()) > options_.range_jump_m) {
+          const int after = next + dir;
+          const bool lone = !(in_range(after) && std::abs(det.peaks[after].u_px - det.peaks[next].u_px) <= 1.5 &&
+                              det.points_V[after].allFinite() &&
+                              std::abs(det.points_V[after].x() - det.points_V[next].x()) <= options_.range_jump_m);
+          if (lone) next = after, next_reach = 2.5;
+        }
         bool valid = true;
-        if (next >= 0 && next < static_cast<int>(det.peaks.size()) &&
-            std::abs(det.peaks[next].u_px - det.peaks[i].u_px) <= 1.5) {
+        if (in_range(next) && std::abs(det.peaks[next].u_px - det.peaks[i].u_px) <= next_reach) {
           // the stripe goes on: valid only if it falls behind the block (a deeper surface)
           valid = det.points_V[next].allFinite() && det.points_V[i].allFinite() &&
                   det.points_V[next].x() > det.points_V[i].x() + options_.range_jump_m;

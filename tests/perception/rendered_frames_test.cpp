@@ -382,8 +382,9 @@ struct ClutterFrame {
   }
   // A frame of `palletdock accuracy --scenes N`: scene and camera seeded alike, the
   // prior's mean as that command drew it about the truth.
-  ClutterFrame(std::uint64_t scene_seed, std::uint64_t render_seed, const Pose2& truth, const Pose2& prior_mean)
-      : scenario(Load("clutter")),
+  ClutterFrame(std::uint64_t scene_seed, std::uint64_t render_seed, const Pose2& truth, const Pose2& prior_mean,
+               const std::string& name = "clutter")
+      : scenario(Load(name)),
         scene(scenario, scene_seed),
         renderer(scene, sim::DrawTrueCamera(scenario.camera, scenario.sensor_noise, scene_seed), scenario.render),
         frame(renderer.Render(truth, render_seed)) {
@@ -1422,6 +1423,52 @@ TEST(RenderedFrames, DimmerSideFaceSplitsOffItsBlocksFrontFace) {
   without.bend_amplitude_evidence = false;
   ExpectOptionMendsClutterFrame(40, {0.99981938635788892, -0.0024480405903192382, -0.2730550619819373 * kDeg}, with,
                                 without, -1.0, /*every_block_in_view=*/true, "paper");
+}
+
+// Frames 131, 135 and 164 of `palletdock accuracy --scenario scenarios/worn.json
+// --frames 200 --scenes 200 --seed 2` at 4 m. The camera sees the right block's inner
+// side face, whose far edge lies about 3.8 px outside the block's corner, as far as the
+// nominal bevel's two ends are apart; the worn bevel's two ends merge into one edge at
+// the corner. Until stop 35 the side face's far edge was read as the bevel's outer end
+// and the corner as the flat face's end: the block fitted 5-9 mm too wide and y 2.1-4.1
+// mm off against a reported std of 0.4-0.5 mm. The stripe leaves the block at its
+// corner, and an edge beyond that by more than stripe_end_edge_gate_px (2 px) is not the
+// block's; that test now holds where the range std is up to 1 cm (this sensor to 4 m)
+// and over a lone triangulation outlier next to the end.
+TEST(RenderedFrames, WornOuterBlocksSideFaceFarEdgeIsNotItsBevel) {
+  struct Case {
+    std::uint64_t frame;
+    Pose2 truth, prior_mean;
+  };
+  const Case cases[] = {
+      {131, {4.0001159590641864, -0.0028827589380207154, 0.0082879835426365733},
+       {4.0071321706454501, 0.033598344187247602, 0.020548847772378212}},
+      {135, {4.0026093302580321, -0.0017911336175746397, -0.0013636661140798661},
+       {3.9922196526555003, 0.018600947301183838, -0.0022749524833667223}},
+      {164, {3.9994984385967847, 0.00020818187759091052, -0.0016532244003376933},
+       {3.9898081916696904, -0.0001884478211352883, -0.050779721716032317}},
+  };
+  PerceptionOptions before;
+  before.stripe_end_edge_gate_px = 3.0;
+  before.stripe_end_gate_max_range_sigma_m = 0.005;
+  before.stripe_end_skips_lone_sample = false;
+  for (const Case& k : cases) {
+    SCOPED_TRACE(k.frame);
+    const ClutterFrame c(k.frame * 100000 + 2006, 200600000 + k.frame, k.truth, k.prior_mean, "worn");
+    for (const bool now : {true, false}) {
+      PerceptionDetails d;
+      const Observation o = c.Read(now ? PerceptionOptions{} : before, &d);
+      ASSERT_TRUE(o.HasPose()) << o.message;
+      const PoseHypothesis& h = o.hypotheses.front();
+      ASSERT_TRUE(AssignmentIsTrue(h, d, c.frame.truth)) << h.label;
+      const double z = (h.X_VP.y - k.truth.y) / std::sqrt(h.covariance(1, 1));
+      if (now) {
+        EXPECT_LT(std::abs(z), 2.5) << "y " << h.X_VP.y - k.truth.y;
+      } else {
+        EXPECT_GT(std::abs(z), 4.0) << "y " << h.X_VP.y - k.truth.y;
+      }
+    }
+  }
 }
 
 // "None of the hypotheses true" (no block seen, each block in view hidden) on the

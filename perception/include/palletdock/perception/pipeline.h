@@ -178,8 +178,17 @@ struct PerceptionOptions {
   /// block at its bevel's outer end. A large value turns this off. Only where the end
   /// sample's range std is at most stripe_end_gate_max_range_sigma_m: on a noisy sensor
   /// the walk to the end stops short at samples scattered off the chamfer's depth.
-  double stripe_end_edge_gate_px{3.0};
-  double stripe_end_gate_max_range_sigma_m{0.005};
+  double stripe_end_edge_gate_px{2.0};
+  /// 0.005 until stop 35: this sensor's range std passes it below about 3.2 m, and at
+  /// 3.5-4 m on a worn pallet an outer block's side face's far edge (3.8 px outside its
+  /// corner at 4 m, as far as the nominal bevel's two ends are apart) was read as the
+  /// bevel's outer end (worn accuracy at 3.5 m: 27 of 500 frames with y more than 4 stds
+  /// off, 1 with 0.010).
+  double stripe_end_gate_max_range_sigma_m{0.010};
+  /// Where the sample next to a stripe's end is a lone one (off the end's depth by more
+  /// than range_jump_m and unlike the sample after it), whether the stripe goes on is
+  /// read from the sample after it (within 2.5 px of the end). false: from the lone one.
+  bool stripe_end_skips_lone_sample{true};
   double log_missing_edge{-2.0};  ///< log P(no image edge at an assigned block's side)
   /// Evidence of a horizontal band of the image at each side of an assigned block or an
   /// occluder: a vertical edge is found there when the mean over the band's rows of
