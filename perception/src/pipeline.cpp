@@ -122,6 +122,14 @@ void PerceptionOptions::Validate(const std::string& name) const {
   if (!(above_stripe_covered_fraction > 0.0))
     throw ValidationError(name + ".above_stripe_covered_fraction",
                           "must be > 0 (" + FormatNumber(above_stripe_covered_fraction) + ")");
+  for (const auto& [field, rate] : {std::pair{"centre_boundary_rate_block", centre_boundary_rate_block},
+                                    std::pair{"centre_boundary_rate_load", centre_boundary_rate_load},
+                                    std::pair{"centre_boundary_rate_clutter", centre_boundary_rate_clutter}})
+    if (!(rate > 0.0 && rate < 0.5))
+      throw ValidationError(name + "." + field, "must be in (0, 0.5) (" + FormatNumber(rate) + ")");
+  if (!(boundary_at_centre_px >= 0.0 && boundary_at_centre_px <= 5.0))
+    throw ValidationError(name + ".boundary_at_centre_px",
+                          "must be in [0, 5] px (" + FormatNumber(boundary_at_centre_px) + ")");
   if (!(below_stripe_window_fraction >= 0.0 && below_stripe_window_fraction <= 1.0))
     throw ValidationError(name + ".below_stripe_window_fraction",
                           "must be in [0, 1] (" + FormatNumber(below_stripe_window_fraction) + ")");
@@ -744,10 +752,17 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
     const double c = det.surface_ends_above[static_cast<std::size_t>(k)];
     return std::isfinite(c) && c >= options_.above_stripe_covered_fraction;
   };
+  // Whether a background boundary runs along segment k's stripe centre, so that which
+  // surface the stripe lies on is not known (PerceptionOptions::boundary_at_centre_px).
+  auto boundary_at_centre = [&](int k) {
+    const double c = det.boundary_at_centre[static_cast<std::size_t>(k)];
+    return std::isfinite(c) && c >= options_.above_stripe_covered_fraction;
+  };
   // Not read at segment k's sides where something hangs over the board above it; read
-  // with the covered rates where it hangs just above the stripe.
+  // with the covered rates where it hangs just above the stripe (or at its centre, for a
+  // block: a load ending there hangs over the board).
   auto deck_evidence = [&](int k, int end, const Eigen::Vector2d& p_V, double u, bool as_block) {
-    const bool covered = covered_above(k);
+    const bool covered = covered_above(k) || (as_block && boundary_at_centre(k));
     const EdgeRates& rate = as_block ? (covered ? deck_block_covered : deck_block)
                                      : (covered ? deck_load_covered : deck_load);
     const double cover = det.board_cover_edge[static_cast<std::size_t>(k)];
@@ -768,17 +783,23 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
   det.below_stripe_edge.assign(det.segments.size(), kNaN);
   det.surface_ends_below.assign(det.segments.size(), kNaN);
   det.surface_ends_above.assign(det.segments.size(), kNaN);
+  det.boundary_at_centre.assign(det.segments.size(), kNaN);
   for (int k : cand) {
     const Segment& sk = det.segments[k];
     const int trim = sk.Samples() >= 8 ? sk.Samples() / 4 : 0;
-    int below = 0, above = 0, n = 0;
+    int below = 0, above = 0, centre = 0, n = 0;
     for (int i = sk.first + trim; i <= sk.last - trim; ++i, ++n) {
-      below += det.peaks[static_cast<std::size_t>(i)].surface_edge > 0;
-      above += det.peaks[static_cast<std::size_t>(i)].surface_edge < 0;
+      const StripePeak& pk = det.peaks[static_cast<std::size_t>(i)];
+      // false when NaN
+      const bool at_centre = pk.background_edge_px >= 0.0 && pk.background_edge_px < options_.boundary_at_centre_px;
+      centre += at_centre;
+      below += pk.surface_edge > 0 && !at_centre;
+      above += pk.surface_edge < 0 || (options_.covered_by_background_edge && pk.background_edge_px < 0.0);
     }
     if (n == 0) continue;
     if (options_.below_stripe_evidence) det.surface_ends_below[static_cast<std::size_t>(k)] = static_cast<double>(below) / n;
     det.surface_ends_above[static_cast<std::size_t>(k)] = static_cast<double>(above) / n;
+    det.boundary_at_centre[static_cast<std::size_t>(k)] = static_cast<double>(centre) / n;
   }
   // Per candidate segment, its appearance (PerceptionOptions::appearance_evidence).
   struct Appearance {
@@ -953,26 +974,35 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
       det.background_step[static_cast<std::size_t>(k)] = steps[steps.size() / 2];
     }
   }
-  auto below_evidence = [&](int k, double rate) {
+  // rate, centre_rate: of an edge found below the stripe, of a boundary just below its
+  // centre (and none found), for what segment k is read as.
+  auto below_evidence = [&](int k, double rate, double centre_rate) {
     const double s = det.below_stripe_edge[static_cast<std::size_t>(k)];
     const double f = det.surface_ends_below[static_cast<std::size_t>(k)];
     const bool in_window = options_.below_stripe_window_fraction > 0.0 && std::isfinite(f) &&
                            f >= options_.below_stripe_window_fraction;
-    if (!std::isfinite(s) && !in_window) return 0.0;
-    const double rc = options_.below_edge_rate_clutter;
-    const bool found = in_window || s >= options_.below_stripe_edge_min;
-    return found ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
+    const bool centre = options_.below_stripe_evidence && boundary_at_centre(k);
+    if (!std::isfinite(s) && !in_window && !centre) return 0.0;
+    // the third outcome only where it is read
+    const bool three = options_.boundary_at_centre_px > 0.0;
+    const double rc = options_.below_edge_rate_clutter, cc = three ? options_.centre_boundary_rate_clutter : 0.0;
+    const double cr = three ? centre_rate : 0.0;
+    if (in_window || s >= options_.below_stripe_edge_min) return std::log(rate / rc);
+    if (centre) return std::log(cr / cc);
+    return std::log((1.0 - rate - cr) / (1.0 - rc - cc));
   };
   auto above_evidence = [&](int k, double rate) {
     const double s = det.above_stripe_edge[static_cast<std::size_t>(k)];
     if (!std::isfinite(s)) return 0.0;
     if (covered_above(k)) return 0.0;
+    if (boundary_at_centre(k)) return 0.0;
     const double rc = options_.above_edge_rate_clutter;
     return s >= options_.above_stripe_edge_min ? std::log(rate / rc) : std::log((1.0 - rate) / (1.0 - rc));
   };
   for (int k : cand)
     load_band_evidence[static_cast<std::size_t>(k)] +=
-        below_evidence(k, options_.below_edge_rate_load) + above_evidence(k, options_.above_edge_rate_load);
+        below_evidence(k, options_.below_edge_rate_load, options_.centre_boundary_rate_load) +
+        above_evidence(k, options_.above_edge_rate_load);
   // The appearance evidence of a hypothesis's assigned segments: per feature, the
   // segments' medoid (the one nearest all others) is the pallet's reference, and each
   // other segment's difference from it is scored, k - 1 contrasts for k segments.
@@ -1226,7 +1256,8 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
           t.deck += deck_evidence(c.hypothesis.segment_of_block[j], left ? 0 : 1, p_V, u_end, true);
         t.floor += floor_evidence(p_V, u_end, options_.floor_edge_rate_block);
       }
-      t.below += below_evidence(c.hypothesis.segment_of_block[j], options_.below_edge_rate_block);
+      t.below += below_evidence(c.hypothesis.segment_of_block[j], options_.below_edge_rate_block,
+                                options_.centre_boundary_rate_block);
       t.above += above_evidence(c.hypothesis.segment_of_block[j], options_.above_edge_rate_block);
     }
     t.appearance = appearance_evidence(c.hypothesis.segment_of_block);

@@ -569,6 +569,7 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
     int w{0};
     float gb_min{0.0f}, f_min{0.0f}, f_noise{0.0f};
     std::vector<int> sign;
+    std::vector<int> gb_sign;  // the green + blue's change alone
   };
   std::vector<WindowSurfaces> surface_cache;
   auto window_surfaces = [&](int w) -> const WindowSurfaces& {
@@ -619,6 +620,7 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
     };
     std::vector<int> gbs(all.size());
     for (std::size_t i = 0; i < all.size(); ++i) gbs[i] = two_surface > 0.0f ? gb_sign(i) : 0;
+    ws.gb_sign = gbs;
     for (std::size_t i = 0; i < all.size(); ++i) {
       if (gbs[i] == 0) continue;
       float df = 0.0f, dgb = 0.0f;
@@ -641,30 +643,30 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
   // as two surfaces when at least two_surface_neighbours of its four nearest columns
   // (+-2, adjacent in the image) see the same change (0: every column by itself).
   const int neighbours_needed = options.two_surface_neighbours;
+  auto neighbours_agree = [&](const std::vector<int>& signs, std::size_t c) {
+    if (neighbours_needed <= 0) return true;
+    int agree = 0;
+    for (const int d : {-2, -1, 1, 2}) {
+      const long j = static_cast<long>(c) + d;
+      if (j < 0 || j >= static_cast<long>(columns.size()) || columns[static_cast<std::size_t>(j)].u != columns[c].u + d)
+        continue;
+      agree += signs[static_cast<std::size_t>(j)] == signs[c];
+    }
+    return agree >= neighbours_needed;
+  };
   auto sides = [&](std::size_t c, int w) {
     Sides sd = raw_sides(columns[c], w);
     const WindowSurfaces& ws = window_surfaces(w);
     sd.sign = ws.sign[c];
-    if (sd.sign != 0 && neighbours_needed > 0) {
-      int agree = 0;
-      for (const int d : {-2, -1, 1, 2}) {
-        const long j = static_cast<long>(c) + d;
-        if (j < 0 || j >= static_cast<long>(columns.size()) ||
-            columns[static_cast<std::size_t>(j)].u != columns[c].u + d)
-          continue;
-        agree += ws.sign[static_cast<std::size_t>(j)] == sd.sign;
-      }
-      if (agree < neighbours_needed) sd.sign = 0;
-    }
+    if (sd.sign != 0 && !neighbours_agree(ws.sign, c)) sd.sign = 0;
     return sd;
   };
-  auto two_surface_split = [&](std::size_t c, int w) {
-    TwoSurfaceSplit t;
-    const Column& col = columns[c];
-    const Sides sd = sides(c, w);
-    if (sd.sign == 0) return t;
+  // The split of column c's window where its green + blue changes from the side above's
+  // level to the one below's (pixels before it on the upper side): the split that fits
+  // the pixels between the sides best.
+  auto green_blue_split = [&](const Column& col, const Sides& sd) {
     const int ia = sd.ia, ib = sd.ib;
-    const float a = sd.a, b = sd.b, gb_a = sd.gb_a, gb_b = sd.gb_b;
+    const float gb_a = sd.gb_a, gb_b = sd.gb_b;
     int split = ia + 1;
     double cost = 0.0;
     for (int i = ia + 1; i < ib; ++i) cost += std::abs(col.gb[i] - gb_b);
@@ -673,8 +675,24 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
       cost += std::abs(col.gb[k - 1] - gb_a) - std::abs(col.gb[k - 1] - gb_b);
       if (cost < best) best = cost, split = k;
     }
-    t.split = split, t.a = a, t.b = b;
+    return split;
+  };
+  auto two_surface_split = [&](std::size_t c, int w) {
+    TwoSurfaceSplit t;
+    const Sides sd = sides(c, w);
+    if (sd.sign == 0) return t;
+    t.split = green_blue_split(columns[c], sd), t.a = sd.a, t.b = sd.b;
     return t;
+  };
+  // Column c's green + blue boundary by its change alone (StripePeak::background_edge_px):
+  // the split, or -1 where the sides' green + blue agree or too few neighbours see the
+  // same change.
+  auto background_split = [&](std::size_t c, int w) {
+    const Sides sd = raw_sides(columns[c], w);
+    if (sd.sign != 2) return -1;
+    const WindowSurfaces& ws = window_surfaces(w);
+    if (ws.gb_sign[c] == 0 || !neighbours_agree(ws.gb_sign, c)) return -1;
+    return green_blue_split(columns[c], sd);
   };
   auto wide_offset = [&](std::size_t c, int w) {
     const Column& col = columns[c];
@@ -787,6 +805,9 @@ std::vector<StripePeak> FindStripePeaks(const cv::Mat& bgr, const Roi& roi, cons
       const TwoSurfaceSplit t = two_surface_split(c, cog_w);
       // Pixel centre i0 + off lies before the split (the upper side) or not.
       if (t.split >= 0) pk.surface_edge = col.i0 + off + 0.5 < t.split ? +1 : -1;
+      // pixel `split` begins the lower side: the boundary lies half a pixel above its centre
+      const int b = background_split(c, cog_w);
+      if (b >= 0) pk.background_edge_px = b - 0.5 - (col.i0 + off);
     }
     peaks.push_back(pk);
   }

@@ -210,6 +210,10 @@ TEST(RenderedConsistency, ClassifiesWhyTheBestReadingIsNotTrue) {
 // block alone ranks first. (Since stop 25 the walk out to a stripe end crosses a column
 // without a peak, and the right block's end found that way ranks it first without the
 // window's edge too; both readings here walk as before, stopping at the first gap.)
+// Since stop 36 a background boundary less than half a pixel below the stripe's centre
+// is an outcome of its own (PerceptionOptions::boundary_at_centre_px), ten times likelier
+// under a load than under a block; this box's boundary lies there, and that alone
+// also ranks the right block first. Without the window's edge that outcome is off too.
 TEST(RenderedConsistency, LoadsBottomEdgeJustUnderItsStripeTellsItFromABlock) {
   const Scenario sc = LoadScenario(std::string(PALLETDOCK_SOURCE_DIR) + "/scenarios/clutter.json");
   // The draws of RunConsistency's trial: the scene and camera (BeginTrial), the truth
@@ -232,6 +236,7 @@ TEST(RenderedConsistency, LoadsBottomEdgeJustUnderItsStripeTellsItFromABlock) {
   with.stripe_end_across_gaps = false;
   perception::PerceptionOptions without = with;
   without.below_stripe_window_fraction = 0.0;
+  without.boundary_at_centre_px = 0.0;
   for (const bool on : {true, false}) {
     SCOPED_TRACE(on ? "with the window's edge" : "without it");
     const perception::Perception perception(sc.camera, sc.pallet, sc.sensor_noise, on ? with : without);

@@ -296,5 +296,39 @@ TEST(PeakEstimator, SmallFilteredStepOverAFaceIsStillTwoSurfaces) {
   EXPECT_LE(split_own, n_own * 90 / 100);
 }
 
+// A load whose face filters as the wood under it (k R - G - B within 1 DN) but whose
+// green + blue is 25 DN under the wood's, its bottom edge 1.5 px above the stripe (a
+// load hanging just over a block's stripe, as in clutter accuracy frame 254 at 3.5 m
+// of seed 5): the centre of gravity keeps one level (there is nothing to split), but
+// the background's boundary is found above the centre, where it is; with no load, no
+// boundary is found.
+TEST(PeakEstimator, BackgroundBoundaryIsFoundWhereTheFilteredLevelsAgree) {
+  const LoadEdgeFrame f = RenderLoadEdge([](int) { return true; }, 0.0, 1, cv::Vec3b(64, 111, 136));
+  const std::vector<StripePeak> peaks = Peaks(f, PeakOptions{});
+  int split = 0, found = 0, placed = 0;
+  for (const StripePeak& p : peaks) {
+    split += p.surface_edge != 0;
+    if (!std::isfinite(p.background_edge_px)) continue;
+    ++found;
+    // the edge lies 1.5 px above the true centre; the boundary is read to a pixel's split
+    const double truth = -1.5 - (p.v_px - f.truth[static_cast<int>(p.u_px)]);
+    placed += std::abs(p.background_edge_px - truth) <= 0.5;
+  }
+  const LoadEdgeFrame clean = RenderLoadEdge([](int) { return false; });
+  const std::vector<StripePeak> clean_peaks = Peaks(clean, PeakOptions{});
+  const int clean_found = static_cast<int>(std::count_if(clean_peaks.begin(), clean_peaks.end(), [](const StripePeak& p) {
+    return std::isfinite(p.background_edge_px);
+  }));
+  std::printf("load filtering as wood: %zu columns, %d split, %d with a background boundary, %d within 0.5 px of it; "
+              "no load: %d of %zu\n",
+              peaks.size(), split, found, placed, clean_found, clean_peaks.size());
+  const int n = static_cast<int>(peaks.size());
+  EXPECT_GT(n, LoadEdgeFrame::kCols * 9 / 10);
+  EXPECT_EQ(split, 0);
+  EXPECT_GT(found, n * 9 / 10);
+  EXPECT_GT(placed, found * 9 / 10);
+  EXPECT_EQ(clean_found, 0);
+}
+
 }  // namespace
 }  // namespace palletdock::perception

@@ -1471,6 +1471,69 @@ TEST(RenderedFrames, WornOuterBlocksSideFaceFarEdgeIsNotItsBevel) {
   }
 }
 
+// A load hanging over the middle block's face, its bottom edge 1.6 px above the block's
+// stripe (clutter accuracy seed 5, 3.5 m, frame 254). Its face filters as the wood
+// under it (k R - G - B 107 against 105 DN), so the centre of gravity has nothing to
+// split and sets no StripePeak::surface_edge, but its green + blue is 25 DN under the
+// wood's: the background's boundary (StripePeak::background_edge_px) is read above the
+// centre. Counted as covering the stripe, the rows above are the load's and are not
+// scored, and the board at the block's sides (the load's own sides there) is read with
+// the covered rates; without it the middle block loses 2.5 nats above the stripe and 5.7
+// on the board and its own segment passes for the load hiding it.
+// With the default options frame c's best reading is true and takes the middle block;
+// with `before` it is not and leaves that block out.
+void ExpectMiddleBlockTakenOnlyNow(const ClutterFrame& c, const PerceptionOptions& before) {
+  for (const bool now : {true, false}) {
+    SCOPED_TRACE(now ? "now" : "before");
+    PerceptionDetails d;
+    const Observation o = c.Read(now ? PerceptionOptions{} : before, &d);
+    ASSERT_TRUE(o.HasPose()) << o.message;
+    const PoseHypothesis& h = o.hypotheses.front();
+    EXPECT_EQ(mission::BestReadingIsTrue(o, d, c.frame.truth), now) << h.label;
+    EXPECT_EQ(h.segment_of_block[1] >= 0, now) << h.label;
+  }
+}
+
+TEST(RenderedFrames, LoadFilteringAsTheFaceUnderItStillCoversTheStripe) {
+  const ClutterFrame c(25405005, 500500254, {3.4988598569399705, 0.00044556331009403417, -0.00023532764719947554},
+                       {3.4946804864439636, 0.0050138631477107216, -0.036769895143282369});
+  PerceptionOptions before;
+  before.covered_by_background_edge = false;
+  ExpectMiddleBlockTakenOnlyNow(c, before);
+}
+
+// A load's bottom edge along a block's stripe centre, within a third of a pixel below it
+// (the default renderer spills the stripe's light onto the load's rows,
+// docs/sim-render.md): the block's stripe was read as a load's ending just above its
+// bottom edge (3.6 nats against the block below the stripe, and 2.5 above, where the
+// rows are the load's). In 31 of the 84 clutter accuracy frames at 3-4 m (seeds 2, 4, 5,
+// 6) whose block in view was left out with its own segment, that block's boundary lay
+// 0.1-0.36 px below the centre. A boundary within boundary_at_centre_px (0.5 px) below
+// the centre is now its own outcome, ten times likelier for a load than for a block
+// (2.3 nats, not 6.1). Here three of those frames (seed 2 at 3 m frame 779, seed 4 at
+// 3 m frame 616, seed 5 at 3.5 m frame 348): every block is taken; with 0, the middle
+// block is left out.
+TEST(RenderedFrames, BoundaryAtTheStripesCentreDoesNotTellTheSurface) {
+  struct Case {
+    std::uint64_t scene_seed, render_seed;
+    Pose2 truth, prior_mean;
+  };
+  const Case cases[] = {
+      {77902004, 200400779, {3.0019291472674858, -0.0016100795092515337, -0.0036478007160872495},
+       {3.0603730821548836, -0.0048130113086456974, -0.014745462677784933}},
+      {61604004, 400400616, {2.9978155963973956, -0.001638960284741544, -0.0078928016831514656},
+       {2.9872823371323025, 0.011156092257320342, 0.019220604932083961}},
+      {34805005, 500500348, {3.4985104967340495, -0.001153897610953321, 0.00085057548211244871},
+       {3.4790639212685521, 0.01380944414735033, 0.054518182706338437}},
+  };
+  PerceptionOptions before;
+  before.boundary_at_centre_px = 0.0;
+  for (const Case& k : cases) {
+    SCOPED_TRACE(k.render_seed);
+    ExpectMiddleBlockTakenOnlyNow(ClutterFrame(k.scene_seed, k.render_seed, k.truth, k.prior_mean), before);
+  }
+}
+
 // "None of the hypotheses true" (no block seen, each block in view hidden) on the
 // hypotheses' scale. Measured on 300 frames each (1-4 m, prior 3 cm / 2 deg): in the
 // default scenario every best hypothesis was true and led it by 20 nats or more; in the

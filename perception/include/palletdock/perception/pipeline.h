@@ -315,6 +315,29 @@ struct PerceptionOptions {
   /// read, and its reflectance's ridge is taken against the row below the peak alone
   /// (false: as any segment's).
   bool covered_appearance_below{true};
+  /// The stripe lies under another surface's end also where the background's green +
+  /// blue alone changes above the stripe's centre (StripePeak::background_edge_px < 0):
+  /// a load whose face filters as the block's under it does not split the centre of
+  /// gravity, and so sets no surface_edge, but hangs over the board and the face all
+  /// the same.
+  bool covered_by_background_edge{true};
+  /// A background boundary just below the stripe's centre, by less than this (0 <=
+  /// StripePeak::background_edge_px < it; 0: never), does not tell which surface the
+  /// stripe lies on: a load's bottom edge along a block's stripe centre (the default
+  /// renderer spills the stripe's light onto the load's rows, docs/sim-render.md) and
+  /// a load's own stripe just over its bottom edge look alike. Such samples do not count
+  /// as on a surface ending below the stripe (below_stripe_window_fraction). A segment
+  /// with at least above_stripe_covered_fraction of its middle half's samples so is not
+  /// scored above the stripe (the rows there are the load's under either reading), read
+  /// as a block its deck's board has the covered rates (that load hangs over it), and
+  /// below the stripe it is a third outcome, with the rates centre_boundary_rate_*
+  /// (measured on clutter frames at 2.5-4 m: 0.002 of block faces, 0.020 of loads;
+  /// docs/perception.md). Above the centre the two are as often seen (0.0075 and
+  /// 0.0068) and the stripe is read as under the load (covered_by_background_edge).
+  double boundary_at_centre_px{0.5};
+  double centre_boundary_rate_block{0.002};
+  double centre_boundary_rate_load{0.02};
+  double centre_boundary_rate_clutter{0.02};
   /// Appearance: the front blocks of one pallet are the same wood under the same laser,
   /// so the segments a hypothesis assigns to blocks should look alike, while a load or
   /// other clutter taken for a block need not. Per assigned segment, two features: the
@@ -449,6 +472,10 @@ struct PerceptionDetails {
   /// Per segment, the fraction of its middle half's samples on a surface under another's
   /// end just above the stripe (StripePeak::surface_edge -1); NaN where not read.
   std::vector<double> surface_ends_above{};
+  /// Per segment, the fraction of its middle half's samples with a background boundary
+  /// just below the stripe's centre (PerceptionOptions::boundary_at_centre_px); NaN where
+  /// not read.
+  std::vector<double> boundary_at_centre{};
   /// Per segment, the strongest horizontal edge of the face from above the stripe to
   /// just over the deck's top (PerceptionOptions::above_stripe_evidence); NaN where not read.
   std::vector<double> above_stripe_edge{};

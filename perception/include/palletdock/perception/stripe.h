@@ -8,6 +8,7 @@
 /// integers. Frames are CV_8UC3, BGR.
 #pragma once
 
+#include <limits>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -151,6 +152,13 @@ struct StripePeak {
   /// laser plane); -1 when it lies on the lower one (a block's face under a load's
   /// bottom edge); 0 with one surface.
   int surface_edge{0};
+  /// Where the background's green + blue changes from one level to another across the
+  /// centre of gravity's window, by its own change alone (two_surface_min, with the
+  /// noise and neighbour tests of the two surfaces, but whatever the filtered levels):
+  /// the boundary's row less the stripe's centre (px; negative above it), NaN with one
+  /// background. A load's bottom edge along the stripe shows here even where the load
+  /// and the face under it filter alike, and so do not split the centre of gravity.
+  double background_edge_px{std::numeric_limits<double>::quiet_NaN()};
 };
 
 struct PeakOptions {
