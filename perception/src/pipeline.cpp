@@ -127,6 +127,9 @@ void PerceptionOptions::Validate(const std::string& name) const {
                                     std::pair{"centre_boundary_rate_clutter", centre_boundary_rate_clutter}})
     if (!(rate > 0.0 && rate < 0.5))
       throw ValidationError(name + "." + field, "must be in (0, 0.5) (" + FormatNumber(rate) + ")");
+  if (band_glint_margin_px > 50)
+    throw ValidationError(name + ".band_glint_margin_px",
+                          "must be <= 50 px, negative: off (" + std::to_string(band_glint_margin_px) + ")");
   if (!(boundary_at_centre_px >= 0.0 && boundary_at_centre_px <= 5.0))
     throw ValidationError(name + ".boundary_at_centre_px",
                           "must be in [0, 5] px (" + FormatNumber(boundary_at_centre_px) + ")");
@@ -895,8 +898,31 @@ Observation Perception::Process(const cv::Mat& bgr, const std::optional<Gaussian
             std::min(c.u_top, c.u_bottom) < 0.0 || std::max(c.u_top, c.u_bottom) > bgr.cols - 1.0)
           continue;
         cols.push_back(c);
-        rows.push_back(c.v_bottom - c.v_top);
       }
+      if (options_.band_glint_margin_px >= 0) {
+        // A glint (green and blue clipped, which the red laser alone never clips) and
+        // the columns within the margin of it are left out: its flanks are no edge.
+        auto glinted = [&](const Column& c) {
+          for (int v = static_cast<int>(std::floor(c.v_top)); v <= static_cast<int>(std::ceil(c.v_bottom)); ++v) {
+            const double t = (v - c.v_top) / (c.v_bottom - c.v_top);
+            const int u = static_cast<int>(std::lround(c.u_top + std::clamp(t, 0.0, 1.0) * (c.u_bottom - c.u_top)));
+            const auto* px = bgr.ptr<std::uint8_t>(v) + 3 * u;
+            if (px[0] >= 250 && px[1] >= 250) return true;
+          }
+          return false;
+        };
+        std::vector<double> glints;
+        for (const Column& c : cols)
+          if (glinted(c)) glints.push_back(0.5 * (c.u_top + c.u_bottom));
+        if (!glints.empty()) {
+          const double margin = options_.band_glint_margin_px;
+          std::erase_if(cols, [&](const Column& c) {
+            const double u = 0.5 * (c.u_top + c.u_bottom);
+            return std::any_of(glints.begin(), glints.end(), [&](double g) { return std::abs(u - g) <= margin; });
+          });
+        }
+      }
+      for (const Column& c : cols) rows.push_back(c.v_bottom - c.v_top);
       if (cols.size() < 3) return kNaN;
       std::nth_element(rows.begin(), rows.begin() + static_cast<std::ptrdiff_t>(rows.size() / 2), rows.end());
       const int n = static_cast<int>(std::lround(rows[rows.size() / 2]));

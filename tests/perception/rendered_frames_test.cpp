@@ -1480,9 +1480,9 @@ TEST(RenderedFrames, WornOuterBlocksSideFaceFarEdgeIsNotItsBevel) {
 // scored, and the board at the block's sides (the load's own sides there) is read with
 // the covered rates; without it the middle block loses 2.5 nats above the stripe and 5.7
 // on the board and its own segment passes for the load hiding it.
-// With the default options frame c's best reading is true and takes the middle block;
-// with `before` it is not and leaves that block out.
-void ExpectMiddleBlockTakenOnlyNow(const ClutterFrame& c, const PerceptionOptions& before) {
+// With the default options frame c's best reading is true, with `before` it is not; the
+// middle block is taken by the best reading now (middle_now) or before (!middle_now).
+void ExpectBestTrueOnlyNow(const ClutterFrame& c, const PerceptionOptions& before, bool middle_now = true) {
   for (const bool now : {true, false}) {
     SCOPED_TRACE(now ? "now" : "before");
     PerceptionDetails d;
@@ -1490,7 +1490,7 @@ void ExpectMiddleBlockTakenOnlyNow(const ClutterFrame& c, const PerceptionOption
     ASSERT_TRUE(o.HasPose()) << o.message;
     const PoseHypothesis& h = o.hypotheses.front();
     EXPECT_EQ(mission::BestReadingIsTrue(o, d, c.frame.truth), now) << h.label;
-    EXPECT_EQ(h.segment_of_block[1] >= 0, now) << h.label;
+    EXPECT_EQ(h.segment_of_block[1] >= 0, now == middle_now) << h.label;
   }
 }
 
@@ -1499,7 +1499,7 @@ TEST(RenderedFrames, LoadFilteringAsTheFaceUnderItStillCoversTheStripe) {
                        {3.4946804864439636, 0.0050138631477107216, -0.036769895143282369});
   PerceptionOptions before;
   before.covered_by_background_edge = false;
-  ExpectMiddleBlockTakenOnlyNow(c, before);
+  ExpectBestTrueOnlyNow(c, before);
 }
 
 // A load's bottom edge along a block's stripe centre, within a third of a pixel below it
@@ -1530,8 +1530,23 @@ TEST(RenderedFrames, BoundaryAtTheStripesCentreDoesNotTellTheSurface) {
   before.boundary_at_centre_px = 0.0;
   for (const Case& k : cases) {
     SCOPED_TRACE(k.render_seed);
-    ExpectMiddleBlockTakenOnlyNow(ClutterFrame(k.scene_seed, k.render_seed, k.truth, k.prior_mean), before);
+    ExpectBestTrueOnlyNow(ClutterFrame(k.scene_seed, k.render_seed, k.truth, k.prior_mean), before);
   }
+}
+
+// Glints on a load's face at the top of the band above the stripe (clutter accuracy
+// seed 7, 4 m, frame 354): a box hangs 20 mm before the hidden middle block, only the
+// right block is in view. The glints' flanks read as the face's top edge (38.9 DN over
+// the box, a block's sign), and the box passed for the middle block beside the right
+// one, 21 mm off in depth against a reported std of 1.6 mm. With the glints' columns
+// and 3 on either side left out, the band over the box shows no edge (2.6 DN) and the
+// right block alone is the best reading.
+TEST(RenderedFrames, GlintsOnALoadsFaceAreNotItsTopEdge) {
+  const ClutterFrame c(35407006, 700600354, {4.0028795653259968, -0.00045578386518314255, -0.0050734172406371536},
+                       {4.0107505821019673, 0.038161429632152133, -1.8804194229362498e-05});
+  PerceptionOptions before;
+  before.band_glint_margin_px = -1;
+  ExpectBestTrueOnlyNow(c, before, /*middle_now=*/false);
 }
 
 // "None of the hypotheses true" (no block seen, each block in view hidden) on the

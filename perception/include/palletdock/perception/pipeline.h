@@ -338,6 +338,11 @@ struct PerceptionOptions {
   double centre_boundary_rate_block{0.002};
   double centre_boundary_rate_load{0.02};
   double centre_boundary_rate_clutter{0.02};
+  /// The bands read for a horizontal edge above and below the stripe (and over the
+  /// board) leave out the columns where a glint clips green and blue, and those within
+  /// this many columns of one (negative: off): a glint's flank on a load's face reads as
+  /// the face's top edge (docs/perception.md step 11).
+  int band_glint_margin_px{3};
   /// Appearance: the front blocks of one pallet are the same wood under the same laser,
   /// so the segments a hypothesis assigns to blocks should look alike, while a load or
   /// other clutter taken for a block need not. Per assigned segment, two features: the
